@@ -167,7 +167,7 @@ def _arm_links() -> list[Link]:
     links = [Link("base_link", None, None, mass=BASE_MASS, shapes=(segment((0, 0, 0), (0, 0, 0.03), 0.095),))]
     parent = "base_link"
     origin: tuple[tuple[float, float, float], tuple[float, float, float]] = ((0, 0, 0), (0, 0, 0))
-    for i, (joint, name) in enumerate(zip(ARM_JOINTS, ARM_LINKS)):
+    for i, (joint, name) in enumerate(zip(ARM_JOINTS, ARM_LINKS, strict=True)):
         links.append(
             Link(
                 name,

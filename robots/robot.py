@@ -1,0 +1,355 @@
+"""The simulated UR10e + RG6 with its skin: `sense()` and commands, nothing else.
+
+Skills talk to the robot through four calls: `sense()` (an immutable
+`Snapshot`), `execute(trajectory, guard)`, `stop()` and `set_gripper()`.
+The methods under "simulation hooks" are called by the simulation loop only.
+Everything PyBullet stays inside this module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
+
+from robots import model as rm
+from robots.skin import SkinModel, SkinParams
+from robots.snapshot import MotionState, MotionStatus, Snapshot
+from robots.taxels import TaxelGrid, TaxelParams
+from robots.urdf import URDF_PATH
+
+TOOL_LINKS = (
+    "gripper_body",
+    "left_finger",
+    "right_finger",
+    "left_fingertip",
+    "right_fingertip",
+    "pad_10",
+    "tcp",
+)
+GRIP_LINKS = ("left_finger", "right_finger", "left_fingertip", "right_fingertip")
+
+
+class Trajectory(Protocol):
+    """What the arm follows: anything with a duration and a sampler."""
+
+    @property
+    def duration(self) -> float: ...
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+Guard = Callable[[Snapshot], str | None]
+"""Checked every control period during a motion; a non-empty string stops the arm and says why."""
+
+
+class PhysicsError(RuntimeError):
+    """The simulation blew up (NaN or absurd state); ends the episode, not the trial set."""
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    skin: SkinParams = field(default_factory=SkinParams)
+    taxels: TaxelParams = field(default_factory=TaxelParams)
+    ft_force_noise_n: float = 1.0
+    ft_torque_noise_nm: float = 0.05
+    gripper_speed_m_s: float = 0.1
+    gripper_force_n: float = 40.0
+    pad_stiffness: float = 3000.0  # N/m; 0 keeps the pads rigid
+    stop_time_s: float = 0.05  # guard stop: a linear velocity ramp to rest
+    protective_force_n: float = 150.0  # an unrequested contact force above this stops the arm
+
+
+class _StopRamp:
+    """Decelerate linearly from the commanded state to rest."""
+
+    def __init__(self, q0: np.ndarray, v0: np.ndarray, stop_time: float) -> None:
+        self.q0, self.v0, self.duration = q0.copy(), v0.copy(), stop_time
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        t = min(max(t, 0.0), self.duration)
+        T = self.duration
+        return self.q0 + self.v0 * (t - t * t / (2 * T)), self.v0 * (1 - t / T)
+
+
+class _Hold:
+    def __init__(self, q: np.ndarray) -> None:
+        self.q, self.duration = q.copy(), 0.0
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.q, np.zeros(6)
+
+
+class Robot:
+    """The robot in one PyBullet client."""
+
+    def __init__(
+        self,
+        client: BulletClient,
+        config: RobotConfig,
+        rng: np.random.Generator,
+        base_position: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        q0: tuple[float, ...] = rm.HOME,
+        physics_dt: float = 1.0 / 240.0,
+        control_dt: float = 1.0 / 60.0,
+    ) -> None:
+        self.config = config
+        self._c = client
+        self._rng = rng
+        self.dt = physics_dt
+        self.control_dt = control_dt
+        self.base_position = tuple(base_position)
+        self.id = client.loadURDF(str(URDF_PATH), base_position, useFixedBase=True)
+        self._joint = {}
+        self._link = {}
+        for i in range(client.getNumJoints(self.id)):
+            info = client.getJointInfo(self.id, i)
+            self._joint[info[1].decode()] = i
+            self._link[info[12].decode()] = i
+        self._arm = [self.joint_index(n) for n in rm.ARM_JOINTS]
+        self._fingers = [self.joint_index("left_finger_joint"), self.joint_index("right_finger_joint")]
+        self._pad_links = {self.link_index(p.link): p.index for p in rm.MODEL.pads}
+        self._tip_links = [self.link_index("left_fingertip"), self.link_index("right_fingertip")]
+        self._tool_links = {self.link_index(n) for n in TOOL_LINKS}
+        self._grip_links = {self.link_index(n) for n in GRIP_LINKS}
+        self._ft_link = self.link_index("ft_sensor")
+        self._configure_dynamics()
+
+        self.time = 0.0
+        self.skin = SkinModel(config.skin, rng)
+        self._grid = TaxelGrid(config.taxels)
+        p = config.taxels
+        self._taxels = np.zeros((2, p.rows, p.cols))
+        self._next_taxel = 0.0
+        self._wrench = np.zeros(6)
+        self._tip_contacts: list[list[tuple[tuple[float, float, float], float]]] = [[], []]
+        self._max_unrequested_force = 0.0
+
+        q = np.array(q0, dtype=float)
+        for j, v in zip(self._arm, q, strict=True):
+            client.resetJointState(self.id, j, v)
+        self._trajectory: Trajectory = _Hold(q)
+        self._traj_start = 0.0
+        self._guard: Guard | None = None
+        self._motion = MotionStatus()
+        self._q_cmd, self._qd_cmd = q.copy(), np.zeros(6)
+        self._q, self._qd = q.copy(), np.zeros(6)
+
+        self._width_cmd = 2 * rm.MAX_HALF_STROKE
+        self._grip_force = config.gripper_force_n
+        self._grip_speed = config.gripper_speed_m_s
+        for j in self._fingers:
+            client.resetJointState(self.id, j, rm.MAX_HALF_STROKE)
+        self._width_history: list[float] = []
+        self._read_joints()
+
+    # -- lookups ---------------------------------------------------------------------------------
+    def joint_index(self, name: str) -> int:
+        try:
+            return self._joint[name]
+        except KeyError:
+            raise KeyError(f"robot has no joint {name!r}; joints: {sorted(self._joint)}") from None
+
+    def link_index(self, name: str) -> int:
+        try:
+            return self._link[name]
+        except KeyError:
+            raise KeyError(f"robot has no link {name!r}; links: {sorted(self._link)}") from None
+
+    def _configure_dynamics(self) -> None:
+        c, cfg = self._c, self.config
+        for link in self._tip_links + [self.link_index(n) for n in ("left_finger", "right_finger")]:
+            c.changeDynamics(self.id, link, lateralFriction=1.0, spinningFriction=0.005, frictionAnchor=1)
+        if cfg.pad_stiffness > 0:
+            damping = 2.0 * np.sqrt(cfg.pad_stiffness * 0.3)
+            for link in self._pad_links:
+                c.changeDynamics(self.id, link, contactStiffness=cfg.pad_stiffness, contactDamping=damping)
+        # The two fingers are one mechanism: a gear constraint keeps them symmetric.
+        left, right = self._fingers
+        gear = c.createConstraint(
+            self.id, left, self.id, right, pb.JOINT_GEAR, [0, 1, 0], [0, 0, 0], [0, 0, 0]
+        )
+        c.changeConstraint(gear, gearRatio=-1, maxForce=500, erp=0.8)
+        for j in self._arm:
+            c.changeDynamics(self.id, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0)
+
+    # -- sensing -----------------------------------------------------------------------------------
+    def sense(self) -> Snapshot:
+        """Every sensor at the current instant, each at its own sampling rate."""
+        return Snapshot(
+            time=self.time,
+            q=self._q,
+            qd=self._qd,
+            pad_pressure=self.skin.pressure,
+            taxels=self._taxels,
+            wrench=self._wrench,
+            gripper_width=self._width,
+            gripper_force=self._force_now,
+            grip_detected=self._grip_detected(),
+            motion=self._motion,
+        )
+
+    # -- commands ----------------------------------------------------------------------------------
+    def execute(self, trajectory: Trajectory, guard: Guard | None = None) -> int:
+        """Start following a joint trajectory from now; returns the motion id to poll for."""
+        q0, _ = trajectory.sample(0.0)
+        if np.max(np.abs(np.asarray(q0) - self._q_cmd)) > 0.02:
+            raise ValueError("trajectory does not start where the arm is commanded to be")
+        self._trajectory, self._traj_start, self._guard = trajectory, self.time, guard
+        self._motion = MotionStatus(MotionState.MOVING, motion_id=self._motion.motion_id + 1)
+        return self._motion.motion_id
+
+    def stop(self, reason: str = "stopped") -> None:
+        """Bring the arm to rest now (a cancelled behaviour calls this)."""
+        if self._motion.state is MotionState.MOVING:
+            self._begin_stop(MotionState.GUARD_STOP, reason)
+
+    def set_gripper(self, width: float, force: float | None = None, speed: float | None = None) -> None:
+        """Command the finger opening (m); closing stops on an object at the force limit (N)."""
+        self._width_cmd = float(np.clip(width, 0.0, 2 * rm.MAX_HALF_STROKE))
+        if force is not None:
+            lo, hi = rm.GRIP_FORCE_RANGE
+            self._grip_force = float(np.clip(force, lo, hi))
+        if speed is not None:
+            self._grip_speed = float(np.clip(speed, 0.01, 0.16))
+        self._width_history.clear()
+
+    @property
+    def commanded_q(self) -> np.ndarray:
+        """Where the controller holds the arm (start any new trajectory from here)."""
+        return self._q_cmd.copy()
+
+    # -- simulation hooks (the loop calls these; skills do not) ------------------------------------
+    def control_update(self) -> None:
+        """Once per control period: check the active guard on a fresh reading."""
+        self._width_history.append(self._width)
+        del self._width_history[:-4]
+        if self._motion.state is MotionState.MOVING and self._guard is not None:
+            reason = self._guard(self.sense())
+            if reason:
+                self._begin_stop(MotionState.GUARD_STOP, reason)
+
+    def pre_step(self) -> None:
+        """Apply the motor commands for the coming physics step."""
+        t = self.time - self._traj_start
+        q, qd = self._trajectory.sample(t)
+        self._q_cmd, self._qd_cmd = np.asarray(q, float), np.asarray(qd, float)
+        if self._motion.state is MotionState.MOVING and t >= self._trajectory.duration:
+            self._finish(MotionState.DONE)
+        elif isinstance(self._trajectory, _StopRamp) and t >= self._trajectory.duration:
+            self._trajectory = _Hold(self._q_cmd)
+        c = self._c
+        c.setJointMotorControlArray(
+            self.id,
+            self._arm,
+            pb.POSITION_CONTROL,
+            targetPositions=self._q_cmd.tolist(),
+            targetVelocities=self._qd_cmd.tolist(),
+            forces=list(rm.MAX_TORQUE),
+            positionGains=[0.6] * 6,
+            velocityGains=[1.0] * 6,
+        )
+        half = self._width_cmd / 2
+        c.setJointMotorControlArray(
+            self.id,
+            self._fingers,
+            pb.POSITION_CONTROL,
+            targetPositions=[half, half],
+            forces=[self._grip_force, self._grip_force],
+            positionGains=[0.05, 0.05],
+        )
+        for j in self._fingers:
+            c.changeDynamics(self.id, j, maxJointVelocity=self._grip_speed / 2)
+
+    def post_step(self) -> None:
+        """Read the physics after a step: joints, contact forces, and every sensor's model."""
+        self.time += self.dt
+        self._read_joints()
+        pad_force = np.zeros(self.config.skin.n_pads)
+        tips: list[list[tuple[tuple[float, float, float], float]]] = [[], []]
+        force = np.zeros(3)
+        torque = np.zeros(3)
+        origin = np.array(self._c.getLinkState(self.id, self._ft_link)[4])
+        worst = 0.0
+        for cp in self._c.getContactPoints(bodyA=self.id):
+            link, position, normal, fn = cp[3], cp[5], cp[7], cp[9]
+            pad = self._pad_links.get(link)
+            if pad is not None:
+                pad_force[pad] += fn
+            if link in self._tool_links:
+                # Force on the robot: the normal on B points towards A (the robot).
+                f = fn * np.asarray(normal) + cp[10] * np.asarray(cp[11]) + cp[12] * np.asarray(cp[13])
+                force += f
+                torque += np.cross(np.asarray(position) - origin, f)
+            if link in self._tip_links:
+                tips[self._tip_links.index(link)].append((position, fn))
+            if link not in self._grip_links:
+                worst = max(worst, fn)
+        self.skin.step(self.dt, pad_force)
+        self._tip_contacts = tips
+        rot = np.array(self._c.getMatrixFromQuaternion(self._c.getLinkState(self.id, self._ft_link)[5]))
+        rot = rot.reshape(3, 3)
+        noise = self._rng.normal(0.0, 1.0, 6) * np.repeat(
+            [self.config.ft_force_noise_n, self.config.ft_torque_noise_nm], 3
+        )
+        self._wrench = np.concatenate([rot.T @ force, rot.T @ torque]) + noise
+        if self.time + 1e-9 >= self._next_taxel:
+            self._taxels = np.stack([self._read_tip(k) for k in range(2)])
+            self._next_taxel += 1.0 / self.config.taxels.update_hz
+        if self._motion.state is MotionState.MOVING:
+            error = float(np.max(np.abs(self._q - self._q_cmd)))
+            if error > self._motion.tracking_error:
+                m = self._motion
+                self._motion = MotionStatus(m.state, m.reason, m.motion_id, error, m.stop_time)
+        if worst > self.config.protective_force_n and self._motion.state is MotionState.MOVING:
+            self._begin_stop(MotionState.PROTECTIVE_STOP, f"unrequested contact force {worst:.0f} N")
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _read_joints(self) -> None:
+        states = self._c.getJointStates(self.id, self._arm)
+        self._q = np.array([s[0] for s in states])
+        self._qd = np.array([s[1] for s in states])
+        if not np.all(np.isfinite(self._q)) or np.max(np.abs(self._qd)) > 50:
+            raise PhysicsError(f"arm state is not finite or absurd at t={self.time:.3f} s")
+        fingers = self._c.getJointStates(self.id, self._fingers)
+        self._width = float(fingers[0][0] + fingers[1][0])
+        self._force_now = float(abs(fingers[0][3]))
+
+    def _read_tip(self, k: int) -> np.ndarray:
+        contacts = self._tip_contacts[k]
+        if not contacts:
+            return self._grid.read(np.empty(0), np.empty(0), np.empty(0), self._rng)
+        state = self._c.getLinkState(self.id, self._tip_links[k])
+        rot = np.array(self._c.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        local = (np.array([c[0] for c in contacts]) - np.array(state[4])) @ rot
+        fn = np.array([c[1] for c in contacts])
+        # Pad frame: z runs along the finger towards its tip, x across; row 0 nearest the body.
+        return self._grid.read(local[:, 2], local[:, 0], fn, self._rng)
+
+    def _grip_detected(self) -> bool:
+        h = self._width_history
+        if len(h) < 4:
+            return False
+        still = max(h) - min(h) < 0.0005
+        closing_short = self._width > self._width_cmd + 0.003
+        return still and closing_short and self._width_cmd < 2 * rm.MAX_HALF_STROKE - 0.001
+
+    def _begin_stop(self, state: MotionState, reason: str) -> None:
+        self._trajectory = _StopRamp(self._q_cmd, self._qd_cmd, self.config.stop_time_s)
+        self._traj_start = self.time
+        self._guard = None
+        self._motion = MotionStatus(
+            state, reason, self._motion.motion_id, self._motion.tracking_error, stop_time=self.time
+        )
+
+    def _finish(self, state: MotionState) -> None:
+        self._trajectory = _Hold(self._q_cmd)
+        self._guard = None
+        self._motion = MotionStatus(state, "", self._motion.motion_id, self._motion.tracking_error, self.time)
+
+    def tracking_error(self) -> float:
+        return float(np.max(np.abs(self._q - self._q_cmd)))

@@ -1,0 +1,1 @@
+"""Motion: collision model, planning, Cartesian lines and Ruckig timing for the arm."""

@@ -129,38 +129,39 @@ UPPER_ARM_R, FOREARM_R, WRIST_R = 0.06, 0.045, 0.045
 PAD_THICKNESS = 0.015
 
 
-def _tube_pads(first: int, parent: str, length: float, z: float, radius: float, margin: float) -> list[Pad]:
-    """Four pads that wrap a tube running from x=0 to x=length (length < 0)."""
-    x0, x1 = -margin, length + margin
+def _tube_pads(first: int, parent: str, x0: float, x1: float, z: float, radius: float) -> list[Pad]:
+    """Four pads in a row wrapping a link from x0 to x1 (along the link's x axis) at offset z."""
     step = (x1 - x0) / 4
-    pads = []
-    for k in range(4):
-        a, b = x0 + k * step, x0 + (k + 1) * step - 0.004 * math.copysign(1, step)
-        pads.append(Pad(first + k, parent, segment((a, 0, z), (b, 0, z), radius + PAD_THICKNESS)))
-    return pads
+    gap = 0.004 * math.copysign(1, step)
+    return [
+        Pad(first + k, parent, segment((x0 + k * step, 0, z), (x0 + (k + 1) * step - gap, 0, z), radius))
+        for k in range(4)
+    ]
 
 
 def _arm_links() -> list[Link]:
     a2, a3 = DH_A[1], DH_A[2]
     d1, d4, d5, d6 = DH_D[0], DH_D[3], DH_D[4], DH_D[5]
+    # Housings at the joints sit inside the pad shells, so whatever the arm meets, a pad meets first.
+    hu, hf = 0.055, 0.044  # half-heights of the housings inside the upper-arm and forearm pads
     geometry = (
         # shoulder: the column over the base and the shoulder housing (axis -y here)
         (segment((0, 0, 0.03), (0, 0, d1), 0.075), segment((0, 0.06, d1), (0, -0.235, d1), 0.075)),
         # upper arm: housings at both joints and the tube between them
         (
-            segment((0, 0, 0.06), (0, 0, UPPER_ARM_Z + 0.06), 0.07),
-            segment((-0.07, 0, UPPER_ARM_Z), (a2 + 0.07, 0, UPPER_ARM_Z), UPPER_ARM_R),
-            segment((a2, 0, FOREARM_Z - 0.05), (a2, 0, UPPER_ARM_Z + 0.06), 0.065),
+            segment((0, 0, UPPER_ARM_Z - hu), (0, 0, UPPER_ARM_Z + hu), 0.05),
+            segment((-0.05, 0, UPPER_ARM_Z), (a2 + 0.05, 0, UPPER_ARM_Z), UPPER_ARM_R),
+            segment((a2, 0, UPPER_ARM_Z - hu), (a2, 0, UPPER_ARM_Z + hu), 0.05),
         ),
-        # forearm: the tube to the wrist
-        (segment((-0.06, 0, FOREARM_Z), (a3 + 0.05, 0, FOREARM_Z), FOREARM_R),),
-        # wrist 1: housing around joint 4 up to joint 5's axis (along -y)
+        # forearm: the elbow housing and the tube to the wrist
         (
-            segment((0, 0, FOREARM_Z - 0.045), (0, 0, d4 + 0.05), WRIST_R),
-            segment((0, 0.05, d4), (0, -0.06, d4), WRIST_R),
+            segment((0, 0, FOREARM_Z - hf), (0, 0, FOREARM_Z + hf), 0.04),
+            segment((-0.04, 0, FOREARM_Z), (a3 + 0.04, 0, FOREARM_Z), FOREARM_R),
         ),
-        # wrist 2: housing along joint 5 up to joint 6's axis (along +y)
-        (segment((0, 0, 0.0), (0, 0, d5 + 0.045), WRIST_R), segment((0, -0.05, d5), (0, 0.05, d5), WRIST_R)),
+        # wrist 1: housing around joint 4 up to joint 5's axis, and joint 5's housing (along -y)
+        (segment((0, 0, 0.0), (0, 0, d4), WRIST_R), segment((0, 0.04, d4), (0, -0.04, d4), 0.04)),
+        # wrist 2: housing along joint 5 up to joint 6's axis, and joint 6's housing (along +y)
+        (segment((0, 0, 0.0), (0, 0, d5), WRIST_R), segment((0, -0.04, d5), (0, 0.04, d5), 0.04)),
         # wrist 3: the flange body
         (segment((0, 0, 0.05), (0, 0, d6), WRIST_R),),
     )
@@ -239,12 +240,12 @@ def _tool_links() -> list[Link]:
 
 def _pads() -> list[Pad]:
     a2, a3, d4, d5 = DH_A[1], DH_A[2], DH_D[3], DH_D[4]
-    pads = _tube_pads(0, "upper_arm_link", a2, UPPER_ARM_Z, UPPER_ARM_R, 0.09)
-    pads += _tube_pads(4, "forearm_link", a3, FOREARM_Z, FOREARM_R, 0.07)
-    pads.append(Pad(8, "wrist_1_link", segment((0, 0.045, d4), (0, -0.055, d4), WRIST_R + PAD_THICKNESS)))
-    pads.append(Pad(9, "wrist_2_link", segment((0, 0, 0.02), (0, 0, d5 - 0.05), WRIST_R + PAD_THICKNESS)))
-    bx, by, bz = GRIPPER_BODY_SIZE
     t = PAD_THICKNESS
+    pads = _tube_pads(0, "upper_arm_link", 0.05, a2 - 0.05, UPPER_ARM_Z, UPPER_ARM_R + t)
+    pads += _tube_pads(4, "forearm_link", 0.045, a3 + 0.02, FOREARM_Z, FOREARM_R + t)
+    pads.append(Pad(8, "wrist_1_link", segment((0, 0, -0.005), (0, 0, d4 + 0.045), WRIST_R + t)))
+    pads.append(Pad(9, "wrist_2_link", segment((0, 0, -0.005), (0, 0, d5 + 0.045), WRIST_R + t)))
+    bx, by, bz = GRIPPER_BODY_SIZE
     pads.append(Pad(10, "gripper_body", Shape("box", (bx + 2 * t, by + 2 * t, bz * 0.7), (0, 0, bz * 0.4))))
     return pads
 

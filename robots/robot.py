@@ -110,6 +110,7 @@ class Robot:
             info = client.getJointInfo(self.id, i)
             self._joint[info[1].decode()] = i
             self._link[info[12].decode()] = i
+        self._link_name = {i: n for n, i in self._link.items()}
         self._arm = [self.joint_index(n) for n in rm.ARM_JOINTS]
         self._fingers = [self.joint_index("left_finger_joint"), self.joint_index("right_finger_joint")]
         self._pad_links = {self.link_index(p.link): p.index for p in rm.MODEL.pads}
@@ -254,16 +255,17 @@ class Robot:
             velocityGains=[1.0] * 6,
         )
         half = self._width_cmd / 2
-        c.setJointMotorControlArray(
-            self.id,
-            self._fingers,
-            pb.POSITION_CONTROL,
-            targetPositions=[half, half],
-            forces=[self._grip_force, self._grip_force],
-            positionGains=[0.05, 0.05],
-        )
         for j in self._fingers:
-            c.changeDynamics(self.id, j, maxJointVelocity=self._grip_speed / 2)
+            # maxVelocity here, never changeDynamics(maxJointVelocity): that one caps the whole arm.
+            c.setJointMotorControl2(
+                self.id,
+                j,
+                pb.POSITION_CONTROL,
+                targetPosition=half,
+                force=self._grip_force,
+                positionGain=0.05,
+                maxVelocity=self._grip_speed / 2,
+            )
 
     def post_step(self) -> None:
         """Read the physics after a step: joints, contact forces, and every sensor's model."""
@@ -274,7 +276,7 @@ class Robot:
         force = np.zeros(3)
         torque = np.zeros(3)
         origin = np.array(self._c.getLinkState(self.id, self._ft_link)[4])
-        worst = 0.0
+        worst, worst_link = 0.0, -1
         for cp in self._c.getContactPoints(bodyA=self.id):
             link, position, normal, fn = cp[3], cp[5], cp[7], cp[9]
             pad = self._pad_links.get(link)
@@ -287,8 +289,8 @@ class Robot:
                 torque += np.cross(np.asarray(position) - origin, f)
             if link in self._tip_links:
                 tips[self._tip_links.index(link)].append((position, fn))
-            if link not in self._grip_links:
-                worst = max(worst, fn)
+            if link not in self._grip_links and fn > worst:
+                worst, worst_link = fn, link
         self.skin.step(self.dt, pad_force)
         self._tip_contacts = tips
         rot = np.array(self._c.getMatrixFromQuaternion(self._c.getLinkState(self.id, self._ft_link)[5]))
@@ -306,7 +308,10 @@ class Robot:
                 m = self._motion
                 self._motion = MotionStatus(m.state, m.reason, m.motion_id, error, m.stop_time)
         if worst > self.config.protective_force_n and self._motion.state is MotionState.MOVING:
-            self._begin_stop(MotionState.PROTECTIVE_STOP, f"unrequested contact force {worst:.0f} N")
+            self._begin_stop(
+                MotionState.PROTECTIVE_STOP,
+                f"unrequested contact force {worst:.0f} N on {self._link_name[worst_link]}",
+            )
 
     # -- internals ---------------------------------------------------------------------------------
     def _read_joints(self) -> None:

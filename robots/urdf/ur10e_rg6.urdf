@@ -24,13 +24,13 @@
     <limit lower="-6.28318531" upper="6.28318531" effort="330" velocity="2.0943951"/>
   </joint>
   <link name="upper_arm_link">
-    <inertial><origin xyz="0 0 0.148" rpy="0 0 0"/><mass value="13.051"/><inertia ixx="0.0106583167" ixy="0" ixz="0" iyy="0.0106583167" iyz="0" izz="0.0106583167"/></inertial>
-    <visual><origin xyz="0 0 0.148" rpy="0 0 0"/><geometry><cylinder radius="0.07" length="0.176"/></geometry><material name="arm"/></visual>
-    <collision><origin xyz="0 0 0.148" rpy="0 0 0"/><geometry><cylinder radius="0.07" length="0.176"/></geometry></collision>
-    <visual><origin xyz="-0.30635 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.4727"/></geometry><material name="arm"/></visual>
-    <collision><origin xyz="-0.30635 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.4727"/></geometry></collision>
-    <visual><origin xyz="-0.6127 0 0.1155" rpy="0 0 0"/><geometry><cylinder radius="0.065" length="0.241"/></geometry><material name="arm"/></visual>
-    <collision><origin xyz="-0.6127 0 0.1155" rpy="0 0 0"/><geometry><cylinder radius="0.065" length="0.241"/></geometry></collision>
+    <inertial><origin xyz="0 0 0.176" rpy="0 0 0"/><mass value="13.051"/><inertia ixx="0.0078306" ixy="0" ixz="0" iyy="0.0078306" iyz="0" izz="0.0078306"/></inertial>
+    <visual><origin xyz="0 0 0.176" rpy="0 0 0"/><geometry><cylinder radius="0.05" length="0.11"/></geometry><material name="arm"/></visual>
+    <collision><origin xyz="0 0 0.176" rpy="0 0 0"/><geometry><cylinder radius="0.05" length="0.11"/></geometry></collision>
+    <visual><origin xyz="-0.30635 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.5127"/></geometry><material name="arm"/></visual>
+    <collision><origin xyz="-0.30635 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.5127"/></geometry></collision>
+    <visual><origin xyz="-0.6127 0 0.176" rpy="0 0 0"/><geometry><cylinder radius="0.05" length="0.11"/></geometry><material name="arm"/></visual>
+    <collision><origin xyz="-0.6127 0 0.176" rpy="0 0 0"/><geometry><cylinder radius="0.05" length="0.11"/></geometry></collision>
   </link>
   <joint name="shoulder_lift_joint" type="revolute">
     <parent link="shoulder_link"/><child link="upper_arm_link"/>
@@ -39,9 +39,11 @@
     <limit lower="-6.28318531" upper="6.28318531" effort="330" velocity="2.0943951"/>
   </joint>
   <link name="forearm_link">
-    <inertial><origin xyz="-0.290775 0 0.045" rpy="0 0 0"/><mass value="3.989"/><inertia ixx="0.00166208333" ixy="0" ixz="0" iyy="0.00166208333" iyz="0" izz="0.00166208333"/></inertial>
-    <visual><origin xyz="-0.290775 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.045" length="0.46155"/></geometry><material name="arm"/></visual>
-    <collision><origin xyz="-0.290775 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.045" length="0.46155"/></geometry></collision>
+    <inertial><origin xyz="0 0 0.045" rpy="0 0 0"/><mass value="3.989"/><inertia ixx="0.00166208333" ixy="0" ixz="0" iyy="0.00166208333" iyz="0" izz="0.00166208333"/></inertial>
+    <visual><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><cylinder radius="0.04" length="0.088"/></geometry><material name="arm"/></visual>
+    <collision><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><cylinder radius="0.04" length="0.088"/></geometry></collision>
+    <visual><origin xyz="-0.285775 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.045" length="0.49155"/></geometry><material name="arm"/></visual>
+    <collision><origin xyz="-0.285775 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.045" length="0.49155"/></geometry></collision>
   </link>
   <joint name="elbow_joint" type="revolute">
     <parent link="upper_arm_link"/><child link="forearm_link"/>
@@ -50,11 +52,11 @@
     <limit lower="-3.14159265" upper="3.14159265" effort="150" velocity="3.14159265"/>
   </joint>
   <link name="wrist_1_link">
-    <inertial><origin xyz="0 0 0.112075" rpy="0 0 0"/><mass value="2.1"/><inertia ixx="0.000875" ixy="0" ixz="0" iyy="0.000875" iyz="0" izz="0.000875"/></inertial>
-    <visual><origin xyz="0 0 0.112075" rpy="0 0 0"/><geometry><cylinder radius="0.045" length="0.22415"/></geometry><material name="arm"/></visual>
-    <collision><origin xyz="0 0 0.112075" rpy="0 0 0"/><geometry><cylinder radius="0.045" length="0.22415"/></geometry></collision>
-    <visual><origin xyz="0 -0.005 0.17415" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.045" length="0.11"/></geometry><material name="arm"/></visual>
-    <collision><origin xyz="0 -0.005 0.17415" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.045" length="0.11"/></geometry></collision>
+    <inertial><origin xyz="0 0 0.087075" rpy="0 0 0"/><mass value="2.1"/><inertia ixx="0.000875" ixy="0" ixz="0" iyy="0.000875" iyz="0" izz="0.000875"/></inertial>
+    <visual><origin xyz="0 0 0.087075" rpy="0 0 0"/><geometry><cylinder radius="0.045" length="0.17415"/></geometry><material name="arm"/></visual>
+    <collision><origin xyz="0 0 0.087075" rpy="0 0 0"/><geometry><cylinder radius="0.045" length="0.17415"/></geometry></collision>
+    <visual><origin xyz="0 0 0.17415" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.04" length="0.08"/></geometry><material name="arm"/></visual>
+    <collision><origin xyz="0 0 0.17415" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.04" length="0.08"/></geometry></collision>
   </link>
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link"/><child link="wrist_1_link"/>
@@ -63,11 +65,11 @@
     <limit lower="-6.28318531" upper="6.28318531" effort="56" velocity="3.14159265"/>
   </joint>
   <link name="wrist_2_link">
-    <inertial><origin xyz="0 0 0.082425" rpy="0 0 0"/><mass value="1.98"/><inertia ixx="0.000825" ixy="0" ixz="0" iyy="0.000825" iyz="0" izz="0.000825"/></inertial>
-    <visual><origin xyz="0 0 0.082425" rpy="0 0 0"/><geometry><cylinder radius="0.045" length="0.16485"/></geometry><material name="arm"/></visual>
-    <collision><origin xyz="0 0 0.082425" rpy="0 0 0"/><geometry><cylinder radius="0.045" length="0.16485"/></geometry></collision>
-    <visual><origin xyz="0 0 0.11985" rpy="0 1.57079633 1.57079633"/><geometry><cylinder radius="0.045" length="0.1"/></geometry><material name="arm"/></visual>
-    <collision><origin xyz="0 0 0.11985" rpy="0 1.57079633 1.57079633"/><geometry><cylinder radius="0.045" length="0.1"/></geometry></collision>
+    <inertial><origin xyz="0 0 0.059925" rpy="0 0 0"/><mass value="1.98"/><inertia ixx="0.000825" ixy="0" ixz="0" iyy="0.000825" iyz="0" izz="0.000825"/></inertial>
+    <visual><origin xyz="0 0 0.059925" rpy="0 0 0"/><geometry><cylinder radius="0.045" length="0.11985"/></geometry><material name="arm"/></visual>
+    <collision><origin xyz="0 0 0.059925" rpy="0 0 0"/><geometry><cylinder radius="0.045" length="0.11985"/></geometry></collision>
+    <visual><origin xyz="0 0 0.11985" rpy="0 1.57079633 1.57079633"/><geometry><cylinder radius="0.04" length="0.08"/></geometry><material name="arm"/></visual>
+    <collision><origin xyz="0 0 0.11985" rpy="0 1.57079633 1.57079633"/><geometry><cylinder radius="0.04" length="0.08"/></geometry></collision>
   </link>
   <joint name="wrist_2_joint" type="revolute">
     <parent link="wrist_1_link"/><child link="wrist_2_link"/>
@@ -159,90 +161,90 @@
     <origin xyz="0 0 0.204" rpy="0 0 0"/>
   </joint>
   <link name="pad_0">
-    <inertial><origin xyz="-0.1420875 0 0.176" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="4.6875e-05" ixy="0" ixz="0" iyy="4.6875e-05" iyz="0" izz="4.6875e-05"/></inertial>
-    <visual><origin xyz="-0.1420875 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.104175"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="-0.1420875 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.104175"/></geometry></collision>
+    <inertial><origin xyz="-0.0370875 0 0.176" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="4.6875e-05" ixy="0" ixz="0" iyy="4.6875e-05" iyz="0" izz="4.6875e-05"/></inertial>
+    <visual><origin xyz="-0.0370875 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.174175"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="-0.0370875 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.174175"/></geometry></collision>
   </link>
   <joint name="pad_0_joint" type="fixed">
     <parent link="upper_arm_link"/><child link="pad_0"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_1">
-    <inertial><origin xyz="-0.2502625 0 0.176" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="4.6875e-05" ixy="0" ixz="0" iyy="4.6875e-05" iyz="0" izz="4.6875e-05"/></inertial>
-    <visual><origin xyz="-0.2502625 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.104175"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="-0.2502625 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.104175"/></geometry></collision>
+    <inertial><origin xyz="-0.2152625 0 0.176" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="4.6875e-05" ixy="0" ixz="0" iyy="4.6875e-05" iyz="0" izz="4.6875e-05"/></inertial>
+    <visual><origin xyz="-0.2152625 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.174175"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="-0.2152625 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.174175"/></geometry></collision>
   </link>
   <joint name="pad_1_joint" type="fixed">
     <parent link="upper_arm_link"/><child link="pad_1"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_2">
-    <inertial><origin xyz="-0.3584375 0 0.176" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="4.6875e-05" ixy="0" ixz="0" iyy="4.6875e-05" iyz="0" izz="4.6875e-05"/></inertial>
-    <visual><origin xyz="-0.3584375 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.104175"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="-0.3584375 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.104175"/></geometry></collision>
+    <inertial><origin xyz="-0.3934375 0 0.176" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="4.6875e-05" ixy="0" ixz="0" iyy="4.6875e-05" iyz="0" izz="4.6875e-05"/></inertial>
+    <visual><origin xyz="-0.3934375 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.174175"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="-0.3934375 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.174175"/></geometry></collision>
   </link>
   <joint name="pad_2_joint" type="fixed">
     <parent link="upper_arm_link"/><child link="pad_2"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_3">
-    <inertial><origin xyz="-0.4666125 0 0.176" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="4.6875e-05" ixy="0" ixz="0" iyy="4.6875e-05" iyz="0" izz="4.6875e-05"/></inertial>
-    <visual><origin xyz="-0.4666125 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.104175"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="-0.4666125 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.104175"/></geometry></collision>
+    <inertial><origin xyz="-0.5716125 0 0.176" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="4.6875e-05" ixy="0" ixz="0" iyy="4.6875e-05" iyz="0" izz="4.6875e-05"/></inertial>
+    <visual><origin xyz="-0.5716125 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.174175"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="-0.5716125 0 0.176" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.075" length="0.174175"/></geometry></collision>
   </link>
   <joint name="pad_3_joint" type="fixed">
     <parent link="upper_arm_link"/><child link="pad_3"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_4">
-    <inertial><origin xyz="-0.12194375 0 0.045" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
-    <visual><origin xyz="-0.12194375 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1038875"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="-0.12194375 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1038875"/></geometry></collision>
+    <inertial><origin xyz="-0.02756875 0 0.045" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
+    <visual><origin xyz="-0.02756875 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1451375"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="-0.02756875 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1451375"/></geometry></collision>
   </link>
   <joint name="pad_4_joint" type="fixed">
     <parent link="forearm_link"/><child link="pad_4"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_5">
-    <inertial><origin xyz="-0.22983125 0 0.045" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
-    <visual><origin xyz="-0.22983125 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1038875"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="-0.22983125 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1038875"/></geometry></collision>
+    <inertial><origin xyz="-0.17670625 0 0.045" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
+    <visual><origin xyz="-0.17670625 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1451375"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="-0.17670625 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1451375"/></geometry></collision>
   </link>
   <joint name="pad_5_joint" type="fixed">
     <parent link="forearm_link"/><child link="pad_5"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_6">
-    <inertial><origin xyz="-0.33771875 0 0.045" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
-    <visual><origin xyz="-0.33771875 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1038875"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="-0.33771875 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1038875"/></geometry></collision>
+    <inertial><origin xyz="-0.32584375 0 0.045" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
+    <visual><origin xyz="-0.32584375 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1451375"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="-0.32584375 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1451375"/></geometry></collision>
   </link>
   <joint name="pad_6_joint" type="fixed">
     <parent link="forearm_link"/><child link="pad_6"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_7">
-    <inertial><origin xyz="-0.44560625 0 0.045" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
-    <visual><origin xyz="-0.44560625 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1038875"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="-0.44560625 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1038875"/></geometry></collision>
+    <inertial><origin xyz="-0.47498125 0 0.045" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
+    <visual><origin xyz="-0.47498125 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1451375"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="-0.47498125 0 0.045" rpy="0 1.57079633 3.14159265"/><geometry><cylinder radius="0.06" length="0.1451375"/></geometry></collision>
   </link>
   <joint name="pad_7_joint" type="fixed">
     <parent link="forearm_link"/><child link="pad_7"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_8">
-    <inertial><origin xyz="0 -0.005 0.17415" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
-    <visual><origin xyz="0 -0.005 0.17415" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.06" length="0.1"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="0 -0.005 0.17415" rpy="0 1.57079633 -1.57079633"/><geometry><cylinder radius="0.06" length="0.1"/></geometry></collision>
+    <inertial><origin xyz="0 0 0.107075" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
+    <visual><origin xyz="0 0 0.107075" rpy="0 0 0"/><geometry><cylinder radius="0.06" length="0.22415"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="0 0 0.107075" rpy="0 0 0"/><geometry><cylinder radius="0.06" length="0.22415"/></geometry></collision>
   </link>
   <joint name="pad_8_joint" type="fixed">
     <parent link="wrist_1_link"/><child link="pad_8"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_9">
-    <inertial><origin xyz="0 0 0.044925" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
-    <visual><origin xyz="0 0 0.044925" rpy="0 0 0"/><geometry><cylinder radius="0.06" length="0.04985"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="0 0 0.044925" rpy="0 0 0"/><geometry><cylinder radius="0.06" length="0.04985"/></geometry></collision>
+    <inertial><origin xyz="0 0 0.079925" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="3e-05" ixy="0" ixz="0" iyy="3e-05" iyz="0" izz="3e-05"/></inertial>
+    <visual><origin xyz="0 0 0.079925" rpy="0 0 0"/><geometry><cylinder radius="0.06" length="0.16985"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="0 0 0.079925" rpy="0 0 0"/><geometry><cylinder radius="0.06" length="0.16985"/></geometry></collision>
   </link>
   <joint name="pad_9_joint" type="fixed">
     <parent link="wrist_2_link"/><child link="pad_9"/>

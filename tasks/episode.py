@@ -1,0 +1,210 @@
+"""One episode: a pure function of (scenario, variant, seed) -> episode record.
+
+No state is shared between episodes: each builds its own PyBullet client, world,
+robot, judge and tree, and clears the py_trees blackboard, so any executor (a
+process pool today, a distributed engine later) gets the same records.
+
+The loop, every control period: the robot's controller checks its guard, the
+tree ticks once, then the physics steps to the next period.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import py_trees
+import pybullet as pb
+from py_trees.common import Status
+from pybullet_utils.bullet_client import BulletClient
+
+from robots.robot import PhysicsError, Robot, RobotConfig
+from robots.skin import SkinParams
+from robots.taxels import TaxelParams
+from skills.workcell import Workcell
+from tasks.registry import Task, get_task
+from tasks.tree_observer import FailureObserver
+from worlds.judge import Judge
+from worlds.scenario import Scenario
+from worlds.scene import PlacementError, build_world
+
+
+@dataclass
+class Episode:
+    """A live episode, for callers that want to look inside (tests, the GUI)."""
+
+    scenario: Scenario
+    seed: int
+    client: BulletClient
+    robot: Robot
+    judge: Judge
+    task: Task
+    tree: py_trees.trees.BehaviourTree
+    observer: FailureObserver
+    steps_per_control: int
+
+    def tick(self) -> Status:
+        """One control period: guards, one tick, the physics up to the next period."""
+        self.robot.control_update()
+        self.judge.control_update(self.robot.time)
+        self.tree.tick()
+        for _ in range(self.steps_per_control):
+            self.robot.pre_step()
+            self.client.stepSimulation()
+            self.robot.post_step()
+            self.judge.post_step(self.robot.time)
+        return self.tree.root.status
+
+
+def robot_config(scenario: Scenario) -> RobotConfig:
+    r = scenario.robot
+    skin = SkinParams(
+        update_hz=r.skin.update_hz,
+        gain=r.skin.gain,
+        lag_s=r.skin.lag_s,
+        noise_std=r.skin.noise_std,
+        drift_per_min=r.skin.drift_per_min,
+        baseline=_interval(r.skin.baseline),
+    )
+    taxels = TaxelParams(
+        rows=r.fingertips.rows,
+        cols=r.fingertips.cols,
+        spread_m=r.fingertips.spread_m,
+        noise_std=r.fingertips.noise_std,
+        update_hz=r.fingertips.update_hz,
+    )
+    return RobotConfig(
+        skin=skin,
+        taxels=taxels,
+        ft_force_noise_n=r.ft.force_noise_n,
+        ft_torque_noise_nm=r.ft.torque_noise_nm,
+        gripper_speed_m_s=r.gripper.speed_m_s,
+        gripper_force_n=r.gripper.force_n,
+        pad_stiffness=r.skin.stiffness,
+    )
+
+
+def _interval(value: float | tuple[float, float]) -> tuple[float, float]:
+    return (
+        (float(value), float(value)) if isinstance(value, int | float) else (float(value[0]), float(value[1]))
+    )
+
+
+def workcell(scenario: Scenario) -> Workcell:
+    w = scenario.world
+    return Workcell(
+        table_center=tuple(w.table.center),
+        table_size=tuple(w.table.size),
+        table_height=w.table.height,
+        bin_position=tuple(w.bin.position),
+        bin_size=tuple(w.bin.size),
+        bin_wall=w.bin.wall,
+        region_x=tuple(w.region.x),
+        region_y=tuple(w.region.y),
+    )
+
+
+def start_episode(scenario: Scenario, seed: int, gui: bool = False) -> Episode:
+    """Build everything an episode needs; the tree is set up but not yet ticked."""
+    py_trees.blackboard.Blackboard.clear()
+    world_seq, robot_seq = np.random.SeedSequence(seed).spawn(2)
+    client = BulletClient(pb.GUI if gui else pb.DIRECT)
+    if gui:
+        client.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0)
+        client.resetDebugVisualizerCamera(1.8, 40, -35, (0.5, 0.0, 0.1))
+    world = build_world(client, scenario, np.random.default_rng(world_seq))
+    physics_dt = 1.0 / scenario.sim.physics_hz
+    robot = Robot(
+        client,
+        robot_config(scenario),
+        np.random.default_rng(robot_seq),
+        base_position=(0.0, 0.0, scenario.world.table.height),
+        physics_dt=physics_dt,
+        control_dt=1.0 / scenario.sim.control_hz,
+    )
+    judge = Judge(world, robot.id)
+    task = get_task(scenario.task)
+    root = task.build(scenario, workcell(scenario))
+    tree = py_trees.trees.BehaviourTree(root)
+    observer = FailureObserver()
+    tree.visitors.append(observer)
+    tree.setup(robot=robot)
+    steps = scenario.sim.physics_hz // scenario.sim.control_hz
+    return Episode(scenario, seed, client, robot, judge, task, tree, observer, steps)
+
+
+def run_episode(
+    scenario: Scenario, variant: str | None = None, seed: int | None = None, gui: bool = False
+) -> dict[str, Any]:
+    """Run one episode to its end and return its record (JSON-ready).
+
+    Never raises for what can go wrong inside an episode: a physics blow-up, a
+    crash in a skill, an unplaceable world or the budget running out end the
+    episode with outcome `error` or `failure` and the reason recorded.
+    """
+    wall_start = time.perf_counter()
+    scenario = scenario.with_variant(variant)
+    seed = scenario.seed if seed is None else seed
+    record: dict[str, Any] = {
+        "scenario": scenario.name,
+        "source": scenario.summary()["source"],
+        "task": scenario.task,
+        "variant": variant,
+        "seed": seed,
+    }
+    episode: Episode | None = None
+    try:
+        episode = start_episode(scenario, seed, gui)
+        status = Status.RUNNING
+        budget = scenario.budget.robot_time_s
+        while status in (Status.RUNNING, Status.INVALID):
+            if episode.robot.time >= budget:
+                episode.tree.interrupt()
+                raise _BudgetSpentError(budget)
+            status = episode.tick()
+            if gui:
+                time.sleep(episode.robot.control_dt)
+        results = _blackboard_results(episode.task.namespace)
+        verdict = episode.judge.evaluate()
+        felt = results.get("contacts", [])
+        verdict["contacts"] = episode.judge.label_contacts([c.as_dict() for c in felt])
+        outcome, reason, extra = episode.task.evaluate(verdict, results, status)
+        if outcome != "success" and not reason:
+            reason = episode.observer.reason() or "tree failed"
+        record.update(outcome=outcome, reason=reason, **extra)
+    except _BudgetSpentError as exc:
+        record.update(outcome="failure", reason=f"budget: {exc}")
+    except (PhysicsError, PlacementError) as exc:
+        record.update(outcome="error", reason=f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # a crash in a skill must not end the trial set
+        record.update(
+            outcome="error", reason=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc()
+        )
+    finally:
+        if episode is not None:
+            record["robot_time_s"] = round(episode.robot.time, 4)
+            record["tree"] = py_trees.display.unicode_tree(episode.tree.root, show_status=True)
+            record["node_failures"] = episode.observer.failures
+            if "objects" not in record:
+                record["objects"] = episode.judge.evaluate()["objects"]
+            episode.client.disconnect()
+        else:
+            record.setdefault("robot_time_s", 0.0)
+        record["wall_time_s"] = round(time.perf_counter() - wall_start, 3)
+        py_trees.blackboard.Blackboard.clear()
+    return record
+
+
+class _BudgetSpentError(Exception):
+    def __init__(self, budget: float) -> None:
+        super().__init__(f"robot time budget of {budget:g} s spent")
+
+
+def _blackboard_results(namespace: str) -> dict[str, Any]:
+    """Everything the task's tree wrote under its namespace."""
+    storage = py_trees.blackboard.Blackboard.storage
+    prefix = namespace.rstrip("/") + "/"
+    return {k[len(prefix) :]: v for k, v in storage.items() if k.startswith(prefix)}

@@ -21,6 +21,7 @@ import pybullet as pb
 from py_trees.common import Status
 from pybullet_utils.bullet_client import BulletClient
 
+from robots.quiet import quiet_stdout
 from robots.robot import PhysicsError, Robot, RobotConfig
 from robots.skin import SkinParams
 from robots.taxels import TaxelParams
@@ -111,7 +112,8 @@ def start_episode(scenario: Scenario, seed: int, gui: bool = False) -> Episode:
     """Build everything an episode needs; the tree is set up but not yet ticked."""
     py_trees.blackboard.Blackboard.clear()
     world_seq, robot_seq = np.random.SeedSequence(seed).spawn(2)
-    client = BulletClient(pb.GUI if gui else pb.DIRECT)
+    with quiet_stdout():
+        client = BulletClient(pb.GUI if gui else pb.DIRECT)
     if gui:
         client.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0)
         client.resetDebugVisualizerCamera(1.8, 40, -35, (0.5, 0.0, 0.1))

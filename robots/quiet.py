@@ -1,28 +1,37 @@
-"""Silence the C library's chatter on stdout (PyBullet prints on import and connect)."""
+"""Silence the C library's chatter (PyBullet prints on import and on connect)."""
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import sys
 from collections.abc import Iterator
 
+_LIBC = ctypes.CDLL(None)
+
 
 @contextlib.contextmanager
 def quiet_stdout() -> Iterator[None]:
-    """Send file descriptor 1 to /dev/null for the block, flushing Python's buffer around it."""
-    sys.stdout.flush()
+    """Send file descriptors 1 and 2 to /dev/null for the block (Python's own streams flushed)."""
+    streams = (sys.stdout, sys.stderr)
     try:
-        fd = sys.stdout.fileno()
+        fds = [s.fileno() for s in streams]
     except (AttributeError, OSError, ValueError):  # pytest capture, notebooks: nothing to silence
         yield
         return
-    saved = os.dup(fd)
+    for s in streams:
+        s.flush()
+    saved = [os.dup(fd) for fd in fds]
     try:
         with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), fd)
+            for fd in fds:
+                os.dup2(devnull.fileno(), fd)
             yield
     finally:
-        sys.stdout.flush()
-        os.dup2(saved, fd)
-        os.close(saved)
+        for s in streams:
+            s.flush()
+        _LIBC.fflush(None)  # C's own buffers, or their text comes out after the redirect
+        for fd, copy in zip(fds, saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)

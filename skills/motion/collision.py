@@ -542,6 +542,23 @@ class CollisionModel:
         """World poses (k, 4, 4) of every robot primitive, in `part_names` order."""
         return self._robot.poses(self._base, np.asarray(q, float), gripper_width)
 
+    @functools.cached_property
+    def lever_arms(self) -> np.ndarray:
+        """Per joint, a bound (m) on the distance of any robot point from that joint's axis.
+
+        A joint move dq displaces no point of the robot by more than
+        ``sum(abs(dq) * lever_arms)``: what dense path checks space their samples by.
+        """
+        robot = self._robot
+        reach = [float(np.linalg.norm(o[:3, 3])) for o in robot.chain._offsets]
+        arms = np.zeros(6)
+        for k, part in enumerate(robot.parts):
+            own = np.linalg.norm(part.local[:3, 3]) + np.linalg.norm(robot.part_half[k])
+            own += np.linalg.norm(part.slide) * MAX_GRIPPER_WIDTH
+            for joint in range(part.frame):  # joint j turns frames j + 1 and beyond
+                arms[joint] = max(arms[joint], sum(reach[joint + 1 : part.frame]) + own)
+        return arms
+
     def is_valid(self, q: Sequence[float], gripper_width: float = MAX_GRIPPER_WIDTH) -> bool:
         """True if the robot at q touches neither itself (non-adjacent bodies) nor an obstacle."""
         return self.first_collision(q, gripper_width) is None

@@ -114,6 +114,35 @@ def cmd_tree(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_trials(args: argparse.Namespace) -> int:
+    from tasks.trials import TrialProgress, run_trials
+    from worlds.scenario import default_scenario_path
+
+    path = args.scenario or str(default_scenario_path())
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()] if args.variants else None
+    with TrialProgress(console) as progress:
+        result = run_trials(
+            path,
+            args.episodes,
+            args.out,
+            workers=args.workers,
+            resume=args.resume,
+            seed=args.seed,
+            variants=variants,
+            on_start=progress.start,
+            on_record=progress.record,
+        )
+    from tasks.summary import markdown
+
+    console.print(markdown(result.summary), markup=False, soft_wrap=True)
+    note = " (interrupted)" if result.interrupted else ""
+    console.print(
+        f"ran {result.ran} episodes, {result.skipped} already done{note}; wrote {result.out}/"
+        "episodes.jsonl, summary.json, summary.md, summary.png"
+    )
+    return 130 if result.interrupted else 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="main.py", description="blindgrasp: find, grasp and bin objects by touch alone, in simulation."
@@ -136,6 +165,18 @@ def parser() -> argparse.ArgumentParser:
     tree.add_argument("scenario", nargs="?")
     tree.add_argument("--format", choices=("unicode", "dot"), default="unicode", help="dot: Graphviz source")
     tree.set_defaults(func=cmd_tree)
+
+    trials = sub.add_parser("trials", help="run seeded episodes per variant in worker processes, summarize")
+    trials.add_argument("scenario", nargs="?", help="scenario YAML (default: worlds/scenarios/default.yaml)")
+    trials.add_argument("--episodes", type=int, default=10, help="episodes per variant (default 10)")
+    trials.add_argument("--workers", type=int, help="worker processes (default: cores; 0: in this process)")
+    trials.add_argument("--out", default="trials", help="output folder (default: ./trials)")
+    trials.add_argument("--resume", action="store_true", help="skip episodes already in DIR/episodes.jsonl")
+    trials.add_argument(
+        "--seed", type=int, help="base seed, episode k uses seed + k (default: the scenario's)"
+    )
+    trials.add_argument("--variants", help="comma-separated variants (default: all the scenario has)")
+    trials.set_defaults(func=cmd_trials)
     return p
 
 

@@ -42,7 +42,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "episode.json").write_text(json.dumps(record, indent=2) + "\n")
         written = [out / "episode.json"]
-        if record.get("contacts") is not None:
+        if record.get("hypotheses") is not None:  # tasks that explore: what was felt and concluded
             from tasks.plots import plot_contacts
 
             plot_contacts(record, out / "contacts.png")
@@ -154,7 +154,7 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="world seed (default: the scenario's)")
     run.add_argument("--variant", help="a named variant of the scenario")
     run.add_argument("--gui", action="store_true", help="show the episode in the PyBullet window")
-    run.add_argument("--out", help="write DIR/episode.json (and DIR/contacts.png)")
+    run.add_argument("--out", help="write DIR/episode.json (and DIR/contacts.png for exploring tasks)")
     run.set_defaults(func=cmd_run)
 
     validate = sub.add_parser("validate", help="check scenario files; exit 2 on the first invalid one")

@@ -22,6 +22,9 @@ from robots.snapshot import MotionState, MotionStatus, Snapshot
 from robots.taxels import TaxelGrid, TaxelParams
 from robots.urdf import URDF_PATH
 
+_ARM_FORCES = list(rm.MAX_TORQUE)
+_ARM_KP = [0.6] * 6
+_ARM_KD = [1.0] * 6
 TOOL_LINKS = (
     "gripper_body",
     "left_finger",
@@ -118,6 +121,15 @@ class Robot:
         self._tool_links = {self.link_index(n) for n in TOOL_LINKS}
         self._grip_links = {self.link_index(n) for n in GRIP_LINKS}
         self._ft_link = self.link_index("ft_sensor")
+        self._tip_set = set(self._tip_links)
+        self._sensed_joints = self._arm + self._fingers
+        # Bound once: BulletClient builds a new partial on every attribute access.
+        self._contacts = client.getContactPoints
+        self._joint_states = client.getJointStates
+        self._set_arm = client.setJointMotorControlArray
+        self._ft_noise = np.repeat([config.ft_force_noise_n, config.ft_torque_noise_nm], 3)
+        self._arm_sent = False
+        self._gripper_sent = False
         self._configure_dynamics()
 
         self.time = 0.0
@@ -201,6 +213,7 @@ class Robot:
         if np.max(np.abs(np.asarray(q0) - self._q_cmd)) > 0.02:
             raise ValueError("trajectory does not start where the arm is commanded to be")
         self._trajectory, self._traj_start, self._guard = trajectory, self.time, guard
+        self._arm_sent = False
         self._motion = MotionStatus(MotionState.MOVING, motion_id=self._motion.motion_id + 1)
         return self._motion.motion_id
 
@@ -218,6 +231,7 @@ class Robot:
         if speed is not None:
             self._grip_speed = float(np.clip(speed, 0.01, 0.16))
         self._width_history.clear()
+        self._gripper_sent = False
 
     @property
     def commanded_q(self) -> np.ndarray:
@@ -235,37 +249,42 @@ class Robot:
                 self._begin_stop(MotionState.GUARD_STOP, reason)
 
     def pre_step(self) -> None:
-        """Apply the motor commands for the coming physics step."""
+        """Apply the motor commands for the coming physics step (only what changed is sent)."""
         t = self.time - self._traj_start
-        q, qd = self._trajectory.sample(t)
-        self._q_cmd, self._qd_cmd = np.asarray(q, float), np.asarray(qd, float)
+        holding = isinstance(self._trajectory, _Hold)
+        if not (holding and self._arm_sent):
+            q, qd = self._trajectory.sample(t)
+            self._q_cmd, self._qd_cmd = np.asarray(q, float), np.asarray(qd, float)
+            self._set_arm(
+                self.id,
+                self._arm,
+                pb.POSITION_CONTROL,
+                targetPositions=self._q_cmd.tolist(),
+                targetVelocities=self._qd_cmd.tolist(),
+                forces=_ARM_FORCES,
+                positionGains=_ARM_KP,
+                velocityGains=_ARM_KD,
+            )
+            self._arm_sent = holding
         if self._motion.state is MotionState.MOVING and t >= self._trajectory.duration:
             self._finish(MotionState.DONE)
         elif isinstance(self._trajectory, _StopRamp) and t >= self._trajectory.duration:
             self._trajectory = _Hold(self._q_cmd)
-        c = self._c
-        c.setJointMotorControlArray(
-            self.id,
-            self._arm,
-            pb.POSITION_CONTROL,
-            targetPositions=self._q_cmd.tolist(),
-            targetVelocities=self._qd_cmd.tolist(),
-            forces=list(rm.MAX_TORQUE),
-            positionGains=[0.6] * 6,
-            velocityGains=[1.0] * 6,
-        )
-        half = self._width_cmd / 2
-        for j in self._fingers:
-            # maxVelocity here, never changeDynamics(maxJointVelocity): that one caps the whole arm.
-            c.setJointMotorControl2(
-                self.id,
-                j,
-                pb.POSITION_CONTROL,
-                targetPosition=half,
-                force=self._grip_force,
-                positionGain=0.05,
-                maxVelocity=self._grip_speed / 2,
-            )
+            self._arm_sent = False
+        if not self._gripper_sent:
+            half = self._width_cmd / 2
+            for j in self._fingers:
+                # maxVelocity here, never changeDynamics(maxJointVelocity): that one caps the whole arm.
+                self._c.setJointMotorControl2(
+                    self.id,
+                    j,
+                    pb.POSITION_CONTROL,
+                    targetPosition=half,
+                    force=self._grip_force,
+                    positionGain=0.05,
+                    maxVelocity=self._grip_speed / 2,
+                )
+            self._gripper_sent = True
 
     def post_step(self) -> None:
         """Read the physics after a step: joints, contact forces, and every sensor's model."""
@@ -273,32 +292,24 @@ class Robot:
         self._read_joints()
         pad_force = np.zeros(self.config.skin.n_pads)
         tips: list[list[tuple[tuple[float, float, float], float]]] = [[], []]
-        force = np.zeros(3)
-        torque = np.zeros(3)
-        origin = np.array(self._c.getLinkState(self.id, self._ft_link)[4])
+        tool_contacts = []
         worst, worst_link = 0.0, -1
-        for cp in self._c.getContactPoints(bodyA=self.id):
-            link, position, normal, fn = cp[3], cp[5], cp[7], cp[9]
+        for cp in self._contacts(bodyA=self.id):
+            link, fn = cp[3], cp[9]
             pad = self._pad_links.get(link)
             if pad is not None:
                 pad_force[pad] += fn
             if link in self._tool_links:
-                # Force on the robot: the normal on B points towards A (the robot).
-                f = fn * np.asarray(normal) + cp[10] * np.asarray(cp[11]) + cp[12] * np.asarray(cp[13])
-                force += f
-                torque += np.cross(np.asarray(position) - origin, f)
-            if link in self._tip_links:
-                tips[self._tip_links.index(link)].append((position, fn))
-            if link not in self._grip_links and fn > worst:
+                tool_contacts.append(cp)
+            if link in self._tip_set:
+                tips[self._tip_links.index(link)].append((cp[5], fn))
+            if fn > worst and link not in self._grip_links:
                 worst, worst_link = fn, link
         self.skin.step(self.dt, pad_force)
         self._tip_contacts = tips
-        rot = np.array(self._c.getMatrixFromQuaternion(self._c.getLinkState(self.id, self._ft_link)[5]))
-        rot = rot.reshape(3, 3)
-        noise = self._rng.normal(0.0, 1.0, 6) * np.repeat(
-            [self.config.ft_force_noise_n, self.config.ft_torque_noise_nm], 3
-        )
-        self._wrench = np.concatenate([rot.T @ force, rot.T @ torque]) + noise
+        self._wrench = self._ft_noise * self._rng.normal(0.0, 1.0, 6)
+        if tool_contacts:
+            self._wrench += self._contact_wrench(tool_contacts)
         if self.time + 1e-9 >= self._next_taxel:
             self._taxels = np.stack([self._read_tip(k) for k in range(2)])
             self._next_taxel += 1.0 / self.config.taxels.update_hz
@@ -314,15 +325,31 @@ class Robot:
             )
 
     # -- internals ---------------------------------------------------------------------------------
+    def _contact_wrench(self, contacts: list) -> np.ndarray:
+        """External contact wrench on everything distal to the F/T sensor, in the sensor frame.
+
+        This is what the sensor reads after the usual tool-weight compensation (the gripper's own
+        weight and, at these speeds, its inertia are what compensation removes).
+        """
+        state = self._c.getLinkState(self.id, self._ft_link)
+        origin = np.asarray(state[4])
+        rot = np.asarray(self._c.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        force, torque = np.zeros(3), np.zeros(3)
+        for cp in contacts:
+            # Force on the robot: the normal on B points towards A (the robot).
+            f = cp[9] * np.asarray(cp[7]) + cp[10] * np.asarray(cp[11]) + cp[12] * np.asarray(cp[13])
+            force += f
+            torque += np.cross(np.asarray(cp[5]) - origin, f)
+        return np.concatenate([rot.T @ force, rot.T @ torque])
+
     def _read_joints(self) -> None:
-        states = self._c.getJointStates(self.id, self._arm)
-        self._q = np.array([s[0] for s in states])
-        self._qd = np.array([s[1] for s in states])
+        states = self._joint_states(self.id, self._sensed_joints)
+        self._q = np.array([s[0] for s in states[:6]])
+        self._qd = np.array([s[1] for s in states[:6]])
         if not np.all(np.isfinite(self._q)) or np.max(np.abs(self._qd)) > 50:
             raise PhysicsError(f"arm state is not finite or absurd at t={self.time:.3f} s")
-        fingers = self._c.getJointStates(self.id, self._fingers)
-        self._width = float(fingers[0][0] + fingers[1][0])
-        self._force_now = float(abs(fingers[0][3]))
+        self._width = float(states[6][0] + states[7][0])
+        self._force_now = float(abs(states[6][3]))
 
     def _read_tip(self, k: int) -> np.ndarray:
         contacts = self._tip_contacts[k]
@@ -346,6 +373,7 @@ class Robot:
     def _begin_stop(self, state: MotionState, reason: str) -> None:
         self._trajectory = _StopRamp(self._q_cmd, self._qd_cmd, self.config.stop_time_s)
         self._traj_start = self.time
+        self._arm_sent = False
         self._guard = None
         self._motion = MotionStatus(
             state, reason, self._motion.motion_id, self._motion.tracking_error, stop_time=self.time
@@ -353,6 +381,7 @@ class Robot:
 
     def _finish(self, state: MotionState) -> None:
         self._trajectory = _Hold(self._q_cmd)
+        self._arm_sent = False
         self._guard = None
         self._motion = MotionStatus(state, "", self._motion.motion_id, self._motion.tracking_error, self.time)
 

@@ -1,0 +1,61 @@
+"""AIRSKIN pads: pressure from contact force, lag, drift, noise and the 25 Hz sampling."""
+
+import numpy as np
+import pytest
+
+from robots.frames import pad_poses
+from robots.skin import SkinModel, SkinParams
+from tests.sim import Bench, sweep_pose
+
+
+def _weigh(pad: int, mass: float) -> np.ndarray:
+    """Rest a box of `mass` on top of a forearm pad; the pads' pressure above their rest value."""
+    q = sweep_pose(0.0)
+    bench = Bench(q0=q)
+    try:
+        top = pad_poses(q)[pad][:3, 3] + [0, 0, 0.06 + 0.011]
+        bench.box((0.04, 0.04, 0.01), tuple(top), mass=mass)
+        bench.step(0.6)
+        return bench.robot.sense().pad_pressure - bench.robot.skin.true_baseline()
+    finally:
+        bench.close()
+
+
+@pytest.mark.parametrize("pad", [5, 6])
+def test_a_weight_on_one_pad_raises_that_pad_in_proportion(pad):
+    one, two = _weigh(pad, 1.0), _weigh(pad, 2.0)
+    gain = SkinParams().gain
+    assert one[pad] == pytest.approx(gain * 9.81, rel=0.05)
+    assert two[pad] == pytest.approx(2 * gain * 9.81, rel=0.05)
+    others = np.delete(two, pad)
+    assert np.all(np.abs(others) < 5 * SkinParams().noise_std)  # no other pad feels it
+
+
+def test_untouched_pad_reads_baseline_within_noise_and_follows_its_drift():
+    params = SkinParams(drift_per_min=6.0)
+    skin = SkinModel(params, np.random.default_rng(3))
+    readings, truth = [], []
+    for _ in range(240 * 60):  # one simulated minute at 240 Hz, nothing touching
+        skin.step(1 / 240, np.zeros(11))
+        readings.append(skin.pressure)
+        truth.append(skin.true_baseline())
+    readings, truth = np.array(readings), np.array(truth)
+    residual = readings - truth
+    assert np.abs(residual.mean()) < 0.1 and residual.std() == pytest.approx(params.noise_std, rel=0.1)
+    drift = truth[-1] - truth[0]
+    assert np.all(drift > 0.29 * params.drift_per_min) and np.all(drift <= params.drift_per_min + 1e-9)
+
+
+def test_pads_are_sampled_at_25_hz_with_a_lag():
+    skin = SkinModel(SkinParams(noise_std=0.0), np.random.default_rng(0))
+    values = []
+    for k in range(240):
+        skin.step(1 / 240, np.full(11, 1.0) if k >= 24 else np.zeros(11))
+        values.append(skin.pressure[0])
+    changes = np.flatnonzero(np.diff(values)) + 1
+    assert len(changes) == pytest.approx(25, abs=1)
+    assert np.allclose(np.diff(changes), 240 / 25, atol=1)
+    # first-order lag: one sample after the step the pad has not reached the full gain yet
+    base = values[0]
+    first = values[changes[changes > 24][0]] - base
+    assert 0 < first < 10.0 and values[-1] - base == pytest.approx(10.0, rel=1e-3)

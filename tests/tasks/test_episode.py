@@ -1,0 +1,78 @@
+"""Episodes: deterministic, and a crash, a NaN or the budget ends the episode, never the caller."""
+
+import textwrap
+
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from robots.robot import PhysicsError
+from tasks import registry
+from tasks.episode import run_episode
+from worlds.scenario import load_scenario
+
+SMALL = """
+name: small
+task: {task}
+seed: 3
+world:
+  region: {{x: [0.6, 0.8], y: [-0.1, 0.1]}}
+  objects:
+    - {{name: can, shape: cylinder, radius: 0.035, height: 0.2, mass: 0.3}}
+budget: {{robot_time_s: {budget}}}
+"""
+
+
+def _scenario(tmp_path, task="skin_check", budget=300):
+    path = tmp_path / "small.yaml"
+    path.write_text(textwrap.dedent(SMALL.format(task=task, budget=budget)))
+    return load_scenario(path)
+
+
+def _strip_wall(record: dict) -> dict:
+    return {k: v for k, v in record.items() if k != "wall_time_s"}
+
+
+def test_same_seed_same_record_bit_for_bit(tmp_path):
+    scenario = _scenario(tmp_path)
+    first, second = run_episode(scenario), run_episode(scenario)
+    assert first["outcome"] == "success", first["reason"]
+    assert first["n_contacts"] > 0 and first["touched"] == ["can"]
+    assert _strip_wall(first) == _strip_wall(second)
+    other = run_episode(scenario, seed=4)
+    assert other["objects"][0]["initial_position"] != first["objects"][0]["initial_position"]
+
+
+def test_budget_spent_is_a_recorded_failure(tmp_path):
+    record = run_episode(_scenario(tmp_path, budget=2))
+    assert record["outcome"] == "failure" and record["reason"].startswith("budget")
+    assert record["robot_time_s"] == pytest.approx(2.0, abs=0.05)
+
+
+class _Explode(py_trees.behaviour.Behaviour):
+    def __init__(self, error: Exception) -> None:
+        super().__init__("Explode")
+        self.error = error
+
+    def update(self) -> Status:
+        raise self.error
+
+
+@pytest.mark.parametrize(
+    ("error", "reason"),
+    [
+        (PhysicsError("arm state is not finite"), "PhysicsError: arm state"),
+        (ValueError("bug"), "ValueError: bug"),
+    ],
+)
+def test_a_crash_or_nan_ends_the_episode_with_its_reason(tmp_path, error, reason):
+    task = registry.Task(
+        "explode", "raises", lambda s, w: _Explode(error), lambda *a: ("success", "", {}), "/x"
+    )
+    registry.TASKS["explode"] = task
+    try:
+        record = run_episode(_scenario(tmp_path, task="explode"))
+    finally:
+        del registry.TASKS["explode"]
+    assert record["outcome"] == "error" and record["reason"].startswith(reason)
+    assert record["objects"][0]["name"] == "can"  # the judge still reported

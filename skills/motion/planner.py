@@ -41,7 +41,7 @@ from skills.motion.collision import MAX_GRIPPER_WIDTH, CollisionModel
 
 DENSE_STEP_M = 0.01
 MOTION_RESOLUTION_RAD = 0.0077
-SHORTCUT_ATTEMPTS = 12
+SHORTCUT_ATTEMPTS = 8
 RRT_RANGE_RAD = 1.5
 PLANNERS = (
     "RRTConnect",

@@ -138,7 +138,9 @@ class Robot:
         p = config.taxels
         self._taxels = np.zeros((2, p.rows, p.cols))
         self._next_taxel = 0.0
-        self._wrench = np.zeros(6)
+        # The F/T driver reports the mean of the raw samples of the last control period.
+        self._wrench_samples = np.zeros((max(1, round(control_dt / physics_dt)), 6))
+        self._wrench_slot = 0
         self._tip_contacts: list[list[tuple[tuple[float, float, float], float]]] = [[], []]
         self._max_unrequested_force = 0.0
 
@@ -199,7 +201,7 @@ class Robot:
             qd=self._qd,
             pad_pressure=self.skin.pressure,
             taxels=self._taxels,
-            wrench=self._wrench,
+            wrench=self._wrench_samples.mean(axis=0),
             gripper_width=self._width,
             gripper_force=self._force_now,
             grip_detected=self._grip_detected(),
@@ -307,9 +309,11 @@ class Robot:
                 worst, worst_link = fn, link
         self.skin.step(self.dt, pad_force)
         self._tip_contacts = tips
-        self._wrench = self._ft_noise * self._rng.normal(0.0, 1.0, 6)
+        raw = self._ft_noise * self._rng.normal(0.0, 1.0, 6)
         if tool_contacts:
-            self._wrench += self._contact_wrench(tool_contacts)
+            raw += self._contact_wrench(tool_contacts)
+        self._wrench_samples[self._wrench_slot] = raw
+        self._wrench_slot = (self._wrench_slot + 1) % len(self._wrench_samples)
         if self.time + 1e-9 >= self._next_taxel:
             self._taxels = np.stack([self._read_tip(k) for k in range(2)])
             self._next_taxel += 1.0 / self.config.taxels.update_hz

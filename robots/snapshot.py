@@ -42,7 +42,8 @@ class Snapshot:
         q, qd: arm joint positions (rad) and velocities (rad/s).
         pad_pressure: AIRSKIN pad pressures (Pa), pad 0 at the shoulder.
         taxels: fingertip grids (N), shape (2, rows, cols): left finger, right finger.
-        wrench: wrist F/T (N, N m) in the sensor frame, gripper weight compensated.
+        wrench: wrist F/T (N, N m) in the sensor frame, gripper weight compensated; the mean of
+            the raw samples over the last control period, as the sensor's driver reports it.
         gripper_width: distance between the finger pads (m).
         gripper_force: the grip force the gripper applies now (N).
         grip_detected: the fingers stopped on something before the commanded width.

@@ -26,6 +26,7 @@ from robots.robot import PhysicsError, Robot, RobotConfig
 from robots.skin import SkinParams
 from robots.taxels import TaxelParams
 from skills.workcell import Workcell
+from skills.world_model import known_world
 from tasks.registry import Task, get_task
 from tasks.tree_observer import FailureObserver
 from worlds.judge import Judge
@@ -133,7 +134,7 @@ def start_episode(scenario: Scenario, seed: int, gui: bool = False) -> Episode:
     tree = py_trees.trees.BehaviourTree(root)
     observer = FailureObserver()
     tree.visitors.append(observer)
-    tree.setup(robot=robot)
+    tree.setup(robot=robot, world_model=known_world(workcell(scenario)))
     steps = scenario.sim.physics_hz // scenario.sim.control_hz
     return Episode(scenario, seed, client, robot, judge, task, tree, observer, steps)
 

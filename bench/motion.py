@@ -22,6 +22,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from robots.kinematics import ik, tool_pose
 from robots.model import ARM_JOINTS, HOME, LOWER_LIMIT, UPPER_LIMIT
+from robots.quiet import quiet_stdout
 from robots.urdf import URDF_PATH
 from skills.motion.collision import MAX_GRIPPER_WIDTH, CollisionModel
 from skills.motion.obstacles import BoxObstacle, default_workcell
@@ -98,7 +99,8 @@ def run_plans(model: CollisionModel, pairs: list[tuple[np.ndarray, np.ndarray]])
 
 def _pybullet_check_time(obstacles: list[BoxObstacle], model: CollisionModel, qs: np.ndarray) -> float:
     """Seconds per configuration for the same check done with getClosestPoints."""
-    client = BulletClient(pb.DIRECT)
+    with quiet_stdout():
+        client = BulletClient(pb.DIRECT)
     robot = client.loadURDF(str(URDF_PATH), useFixedBase=True)
     joints, links = {}, {}
     for index in range(client.getNumJoints(robot)):

@@ -60,6 +60,7 @@ class RobotConfig:
     taxels: TaxelParams = field(default_factory=TaxelParams)
     ft_force_noise_n: float = 1.0
     ft_torque_noise_nm: float = 0.05
+    ft_update_hz: float = 500.0  # above the physics rate: one sample per physics step
     gripper_speed_m_s: float = 0.1
     gripper_force_n: float = 40.0
     pad_stiffness: float = 3000.0  # N/m; 0 keeps the pads rigid
@@ -141,6 +142,8 @@ class Robot:
         # The F/T driver reports the mean of the raw samples of the last control period.
         self._wrench_samples = np.zeros((max(1, round(control_dt / physics_dt)), 6))
         self._wrench_slot = 0
+        self._ft_raw = np.zeros(6)
+        self._next_ft = 0.0
         self._tip_contacts: list[list[tuple[tuple[float, float, float], float]]] = [[], []]
         self._max_unrequested_force = 0.0
 
@@ -309,10 +312,12 @@ class Robot:
                 worst, worst_link = fn, link
         self.skin.step(self.dt, pad_force)
         self._tip_contacts = tips
-        raw = self._ft_noise * self._rng.normal(0.0, 1.0, 6)
-        if tool_contacts:
-            raw += self._contact_wrench(tool_contacts)
-        self._wrench_samples[self._wrench_slot] = raw
+        if self.time + 1e-9 >= self._next_ft:
+            self._ft_raw = self._ft_noise * self._rng.normal(0.0, 1.0, 6)
+            if tool_contacts:
+                self._ft_raw += self._contact_wrench(tool_contacts)
+            self._next_ft += 1.0 / self.config.ft_update_hz
+        self._wrench_samples[self._wrench_slot] = self._ft_raw
         self._wrench_slot = (self._wrench_slot + 1) % len(self._wrench_samples)
         if self.time + 1e-9 >= self._next_taxel:
             self._taxels = np.stack([self._read_tip(k) for k in range(2)])

@@ -83,6 +83,7 @@ def robot_config(scenario: Scenario) -> RobotConfig:
         taxels=taxels,
         ft_force_noise_n=r.ft.force_noise_n,
         ft_torque_noise_nm=r.ft.torque_noise_nm,
+        ft_update_hz=r.ft.update_hz,
         gripper_speed_m_s=r.gripper.speed_m_s,
         gripper_force_n=r.gripper.force_n,
         pad_stiffness=r.skin.stiffness,

@@ -65,6 +65,9 @@ GRIP_FORCE_RANGE = (25.0, 120.0)
 TOOL_OFFSET = FT_THICKNESS + GRIPPER_BODY_LENGTH + FINGER_LENGTH - FINGERTIP_PAD_SIZE[2] / 2
 """Flange to TCP (between the fingertip pad centres), along the flange z axis."""
 
+TOOL_LINKS = ("gripper_body", "left_finger", "right_finger", "left_fingertip", "right_fingertip", "pad_10")
+"""Everything beyond the wrist F/T sensor: what it weighs and feels."""
+
 HOME = (math.pi, -1.9, 1.9, -1.571, -1.571, 0.0)
 """Tool pointing down above the near table edge, elbow up."""
 

@@ -25,15 +25,6 @@ from robots.urdf import URDF_PATH
 _ARM_FORCES = list(rm.MAX_TORQUE)
 _ARM_KP = [0.6] * 6
 _ARM_KD = [1.0] * 6
-TOOL_LINKS = (
-    "gripper_body",
-    "left_finger",
-    "right_finger",
-    "left_fingertip",
-    "right_fingertip",
-    "pad_10",
-    "tcp",
-)
 GRIP_LINKS = ("left_finger", "right_finger", "left_fingertip", "right_fingertip")
 
 
@@ -119,7 +110,7 @@ class Robot:
         self._fingers = [self.joint_index("left_finger_joint"), self.joint_index("right_finger_joint")]
         self._pad_links = {self.link_index(p.link): p.index for p in rm.MODEL.pads}
         self._tip_links = [self.link_index("left_fingertip"), self.link_index("right_fingertip")]
-        self._tool_links = {self.link_index(n) for n in TOOL_LINKS}
+        self._tool_links = {self.link_index(n) for n in rm.TOOL_LINKS}
         self._grip_links = {self.link_index(n) for n in GRIP_LINKS}
         self._ft_link = self.link_index("ft_sensor")
         self._tip_set = set(self._tip_links)

@@ -63,6 +63,8 @@ class _Motion(py_trees.behaviour.Behaviour):
     def __init__(
         self,
         name: str,
+        goal: np.ndarray | None,
+        goal_key: str | None,
         guard: GuardSpec | None,
         speed_scale: float,
         touch_is_success: bool,
@@ -70,12 +72,17 @@ class _Motion(py_trees.behaviour.Behaviour):
         calibration_key: str,
     ) -> None:
         super().__init__(name)
+        if (goal is None) == (goal_key is None):
+            raise ValueError(f"{name}: give exactly one of a goal and a blackboard key to read it from")
+        self.goal = None if goal is None else np.asarray(goal, dtype=float)
         self.guard_spec = guard if guard is not None else GuardSpec()
         self.speed_scale = speed_scale
         self.touch_is_success = touch_is_success
         self.bb = self.attach_blackboard_client(name)
         self.bb.register_key("outcome", Access.WRITE, remap_to=outcome_key)
         self.bb.register_key("calibration", Access.READ, remap_to=calibration_key)
+        if goal_key is not None:
+            self.bb.register_key("goal", Access.READ, remap_to=goal_key)
         self._robot: Robot | None = None
         self._world: CollisionModel | None = None
         self._motion_id = -1
@@ -84,6 +91,9 @@ class _Motion(py_trees.behaviour.Behaviour):
     def setup(self, **kwargs) -> None:
         self._robot = kwargs["robot"]
         self._world = kwargs.get("world_model")
+
+    def _goal(self) -> np.ndarray:
+        return self.goal if self.goal is not None else np.asarray(self.bb.goal, dtype=float)
 
     def _make_trajectory(self, robot: Robot) -> tuple[JointTrajectory | None, str]:
         raise NotImplementedError
@@ -155,16 +165,13 @@ class MoveJoints(_Motion):
         outcome_key: str = "/motion/outcome",
         calibration_key: str = "/skin/calibration",
     ) -> None:
-        super().__init__(name, guard, speed_scale, touch_is_success, outcome_key, calibration_key)
-        if (goal is None) == (goal_key is None):
-            raise ValueError("give exactly one of goal and goal_key")
-        self.goal = None if goal is None else np.asarray(goal, dtype=float)
+        super().__init__(
+            name, goal, goal_key, guard, speed_scale, touch_is_success, outcome_key, calibration_key
+        )
         self.planner, self.plan_budget_s = planner, plan_budget_s
-        if goal_key is not None:
-            self.bb.register_key("goal", Access.READ, remap_to=goal_key)
 
     def _make_trajectory(self, robot: Robot) -> tuple[JointTrajectory | None, str]:
-        goal = self.goal if self.goal is not None else np.asarray(self.bb.goal, dtype=float)
+        goal = self._goal()
         start = robot.commanded_q
         if self._world is None:
             return time_path(np.vstack([start, goal]), speed_scale=self.speed_scale), ""
@@ -194,18 +201,15 @@ class MoveToPose(_Motion):
         outcome_key: str = "/motion/outcome",
         calibration_key: str = "/skin/calibration",
     ) -> None:
-        super().__init__(name, guard, speed_scale, touch_is_success, outcome_key, calibration_key)
-        if (pose is None) == (pose_key is None):
-            raise ValueError("give exactly one of pose and pose_key")
-        self.pose = None if pose is None else np.asarray(pose, dtype=float)
+        super().__init__(
+            name, pose, pose_key, guard, speed_scale, touch_is_success, outcome_key, calibration_key
+        )
         self.planner, self.plan_budget_s = planner, plan_budget_s
-        if pose_key is not None:
-            self.bb.register_key("pose", Access.READ, remap_to=pose_key)
 
     def _make_trajectory(self, robot: Robot) -> tuple[JointTrajectory | None, str]:
         if self._world is None:
             raise RuntimeError(f"{self.name}: setup(world_model=...) is needed to plan to a pose")
-        pose = self.pose if self.pose is not None else np.asarray(self.bb.pose, dtype=float)
+        pose = self._goal()
         width = robot.sense().gripper_width
         result = plan_to_pose(
             self._world, robot.commanded_q, pose, planner=self.planner, time_budget_s=self.plan_budget_s,
@@ -236,19 +240,16 @@ class MoveStraight(_Motion):
         outcome_key: str = "/motion/outcome",
         calibration_key: str = "/skin/calibration",
     ) -> None:
-        super().__init__(name, guard, speed_scale, touch_is_success, outcome_key, calibration_key)
-        if (target is None) == (target_key is None):
-            raise ValueError("give exactly one of target and target_key")
-        self.target = None if target is None else np.asarray(target, dtype=float)
+        super().__init__(
+            name, target, target_key, guard, speed_scale, touch_is_success, outcome_key, calibration_key
+        )
         self.check_collisions = check_collisions
         self._robot_only: CollisionModel | None = None
-        if target_key is not None:
-            self.bb.register_key("target", Access.READ, remap_to=target_key)
 
     def _make_trajectory(self, robot: Robot) -> tuple[JointTrajectory | None, str]:
         if self._world is None:
             raise RuntimeError(f"{self.name}: setup(world_model=...) is needed for straight lines")
-        target = self.target if self.target is not None else np.asarray(self.bb.target, dtype=float)
+        target = self._goal()
         world = self._world
         if not self.check_collisions:
             if self._robot_only is None:  # the robot alone: self-collision only

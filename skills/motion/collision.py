@@ -50,21 +50,21 @@ from dataclasses import dataclass
 import fcl
 import numpy as np
 
-from robots.model import ARM_JOINTS, HOME, LOWER_LIMIT, MAX_HALF_STROKE, MODEL, UPPER_LIMIT, RobotModel, Shape
+from robots.model import (
+    ARM_JOINTS,
+    HOME,
+    LOWER_LIMIT,
+    MAX_HALF_STROKE,
+    MODEL,
+    TOOL_LINKS,
+    UPPER_LIMIT,
+    RobotModel,
+    Shape,
+)
 from skills.motion.obstacles import BoxObstacle
 
 MAX_GRIPPER_WIDTH = 2 * MAX_HALF_STROKE
-TOOL_BODIES = frozenset(
-    {
-        "ft_sensor",
-        "gripper_body",
-        "left_finger",
-        "right_finger",
-        "left_fingertip",
-        "right_fingertip",
-        "pad_10",
-    }
-)
+TOOL_BODIES = frozenset({"ft_sensor", *TOOL_LINKS})
 # Pairs touching in at least this share of the random configurations touch by construction.
 _CONSTRUCTION_SHARE = 0.5
 _CONSTRUCTION_SAMPLES = 200

@@ -1,0 +1,543 @@
+"""Grasp skills: plan from an estimate, approach, descend, close (blind or haptic), lift and check.
+
+Two variants that trials compare (seed 002):
+
+- *blind*: go to the estimated pose, close at the configured force, lift. It
+  succeeds or fails on the localization alone; an estimate off by a few cm makes
+  the first finger to touch push the object (and tall light ones topple), and the
+  RG6's least force (25 N) breaks a fragile glass.
+- *haptic*: the finger taxels drive it. The descent is guarded (a finger pad
+  touching stops it and re-centres; a finger landing on the object's top stops it
+  by the wrist force and shifts the tool towards that finger); the fingers close
+  by a slowly ramped width so a touch never turns into a push; when one finger
+  touches first the tool moves towards it (away from pushing) and closing goes
+  on; once both touch, the width is regulated until the grasp state reads *safe*
+  ten periods in a row (`skills.grasp_state`); a short lift then checks the weight
+  on the wrist and that the contact centroid does not drift, re-grips harder when
+  it slips, and sets the object down and fails otherwise.
+
+Blackboard (keys are constructor arguments): the target `ObjectEstimate`, the
+other hypotheses, the `GraspPlan`, the `Grip` (what the closing left for the
+lift, verification and release) and a `GraspLog` (attempts and grasps held).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, Status
+
+from robots import model as rm
+from robots.snapshot import Snapshot
+from skills.grasp_motion import RobotProcedure, StepFailedError, Steps
+from skills.grasp_plan import (
+    GraspParams,
+    GraspPlan,
+    GraspPlanError,
+    ObjectEstimate,
+    as_estimate,
+    collision_model,
+    down_pose,
+    plan_grasp,
+)
+from skills.grasp_state import GraspState, GripRegulator, StateRule, contact_centroid, finger_forces
+from skills.guards import GuardSpec
+from skills.motion.planner import plan as plan_joints
+from skills.workcell import Workcell
+
+GRIP_FORCE_FLOOR = rm.GRIP_FORCE_RANGE[0]
+WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
+PAD_GUARD = GuardSpec()  # every AIRSKIN pad: free-space moves stop on any touch
+
+
+@dataclass
+class GraspLog:
+    """What the grasp skills did in an episode: attempts, grasps held, and events."""
+
+    attempts: int = 0
+    held: int = 0
+    events: list[dict[str, Any]] = field(default_factory=list)
+
+    def note(self, time: float, what: str, **details: Any) -> None:
+        self.events.append({"time_s": round(time, 3), "event": what, **details})
+
+
+@dataclass
+class Grip:
+    """What closing the fingers left behind: the commanded width and the touch at the grasp."""
+
+    width_cmd: float
+    rest: np.ndarray
+    haptic: bool
+    settled_force_n: float = 0.0
+    centroid: float | None = None
+    weight_n: float = 0.0
+    state: str = ""
+    regulator: GripRegulator | None = None
+    holding: bool = True
+
+
+def mean_force(samples: list[np.ndarray]) -> np.ndarray:
+    """Mean of wrist force readings: the F/T noise averaged out."""
+    return np.mean(np.array(samples), axis=0) if samples else np.zeros(3)
+
+
+def vertical_load(samples: list[np.ndarray]) -> float:
+    """The load along the tool axis (vertical when the tool points down), averaged, unsigned (N).
+
+    Only the axial component: the two fingers' squeeze cancels across the closing axis,
+    but an off-centre grasp leaves a sideways remainder that is not weight.
+    """
+    return abs(float(mean_force(samples)[2]))
+
+
+class _GraspBehaviour(RobotProcedure):
+    """Shared blackboard wiring of the grasp behaviours."""
+
+    def __init__(
+        self,
+        name: str,
+        workcell: Workcell,
+        params: GraspParams,
+        target_key: str = "/grasp/target",
+        hypotheses_key: str = "/grasp/hypotheses",
+        plan_key: str = "/grasp/plan",
+        grip_key: str = "/grasp/grip",
+        log_key: str = "/grasp/log",
+        calibration_key: str = "/skin/calibration",
+    ) -> None:
+        super().__init__(name, calibration_key)
+        self.workcell = workcell
+        self.params = params
+        self.bb.register_key("target", Access.WRITE, remap_to=target_key)
+        self.bb.register_key("hypotheses", Access.READ, remap_to=hypotheses_key)
+        self.bb.register_key("plan", Access.WRITE, remap_to=plan_key)
+        self.bb.register_key("grip", Access.WRITE, remap_to=grip_key)
+        self.bb.register_key("log", Access.WRITE, remap_to=log_key)
+
+    def servo(self) -> None:
+        """While a haptic grip is held, keep its force in the safe band (every control period)."""
+        if not self.bb.exists("grip"):
+            return
+        grip = self.bb.grip
+        if grip is None or grip.regulator is None or not grip.holding or self.robot is None:
+            return
+        _, width = grip.regulator.update(self.snap)
+        grip.width_cmd = width
+        self.robot.set_gripper(width, GRIP_FORCE_FLOOR, 0.1)
+
+    @property
+    def log(self) -> GraspLog:
+        if not self.bb.exists("log"):
+            self.bb.log = GraspLog()
+        return self.bb.log
+
+    def others(self) -> list[ObjectEstimate]:
+        hypotheses = self.bb.get("hypotheses") if self.bb.exists("hypotheses") else []
+        return [as_estimate(h, f"h{i}") for i, h in enumerate(hypotheses or [])]
+
+    def local_model(self, exclude: str):
+        return collision_model(self.workcell, self.others(), self.params.hypothesis_margin_m, exclude=exclude)
+
+    def rest_forces(self, samples: int = 3) -> Steps:
+        """The finger pads' reading before a touch (their noise floor), over a few taxel updates."""
+        readings = []
+        for _ in range(samples):
+            readings.append(finger_forces(self.snap.taxels))
+            yield
+        return np.mean(readings, axis=0)
+
+
+class PlanGrasp(_GraspBehaviour):
+    """Plan a top-down grasp of the target: closing direction, opening, pre-grasp, free descent.
+
+    Reads: target, hypotheses. Writes: plan. FAILURE when no grasp is reachable and free.
+    """
+
+    def steps(self) -> Steps:
+        target = as_estimate(self.bb.target)
+        try:
+            grasp = plan_grasp(target, self.others(), self.workcell, self.params)
+        except GraspPlanError as exc:
+            raise StepFailedError(str(exc)) from None
+        self.bb.plan = grasp
+        self.feedback_message = (
+            f"close along {math.degrees(grasp.closing_yaw):.0f} deg, open {grasp.opening * 100:.1f} cm, "
+            f"TCP at z {grasp.grasp_z:.3f} m"
+        )
+        return
+        yield
+
+
+class ApproachPregrasp(_GraspBehaviour):
+    """Open to the planned width and move, collision-free, to above the object; pads guard the move.
+
+    Reads: plan, hypotheses (the target's own box is an obstacle on the way).
+    """
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        grasp: GraspPlan = self.bb.plan
+        self.robot.set_gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
+        model = collision_model(
+            self.workcell, [*self.others(), grasp.target], self.params.hypothesis_margin_m
+        )
+        start = self.robot.commanded_q
+        # The fingers may still be opening: check the path at the wider of the two widths.
+        width = max(grasp.opening, self.snap.gripper_width)
+        result = plan_joints(
+            model,
+            start,
+            grasp.q_pregrasp,
+            time_budget_s=self.params.planning_time_s,
+            seed=0,
+            gripper_width=width,
+        )
+        if not result.ok:
+            raise StepFailedError(f"no path to the pre-grasp pose: {result.reason}")
+        motion = yield from self.move_joints(
+            result.path[1:], self.params.approach_speed, self.guard(PAD_GUARD)
+        )
+        if motion.reason:
+            raise StepFailedError(f"touched on the way: {motion.reason}")
+        yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
+        self.feedback_message = "above the object"
+
+
+class DescendToGrasp(_GraspBehaviour):
+    """The straight descent to the grasp height.
+
+    Blind: unguarded (only the robot's protective stop). Haptic: guarded by the finger
+    pads and the wrist; a pad touch means the object stands off-centre towards that
+    finger, a wrist touch that a finger met the object's top: the tool shifts towards
+    that finger (never pushing) and the estimate moves with it, then the descent goes on.
+    """
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        params = self.params
+        grasp: GraspPlan = self.bb.plan
+        target = grasp.target
+        model = self.local_model(exclude=target.name)
+        if not params.haptic_feedback:
+            line = grasp.grasp
+            yield from self.move_line(model, line, params.descent_speed_m_s, None, grasp.opening, "descent")
+            self.feedback_message = "at the grasp pose"
+            return
+        axis = grasp.closing_axis
+        center = np.array(target.center_xy, dtype=float)
+        rest = yield from self.rest_forces()
+        wrist_rest = self.snap.wrench[:3].copy()
+        corrections = 0
+        while True:
+            goal = down_pose((center[0], center[1], grasp.grasp_z), grasp.closing_yaw)
+            guard = _touch_guard(rest, params.touch_n, wrist_rest)
+            motion = yield from self.move_line(
+                model, goal, params.descent_speed_m_s, guard, grasp.opening, "descent"
+            )
+            if not motion.reason:
+                break
+            if corrections >= params.max_recentre:
+                raise StepFailedError(f"still touching after {corrections} corrections: {motion.reason}")
+            corrections += 1
+            snap = self.snap
+            forces = finger_forces(snap.taxels, rest)
+            width = snap.gripper_width
+            if forces.max() > params.touch_n:
+                side = 1.0 if forces[0] >= forces[1] else -1.0  # left finger sits at +axis
+                shift = max(0.004, width / 2 - grasp.width_across / 2)
+                why = "a finger pad touched"
+            else:
+                # A finger landed on the top: the wrist torque about the tool x axis says which.
+                side = _finger_on_top(snap)
+                shift = width / 2
+                why = "a fingertip met the top"
+                yield from self.move_line(
+                    model, np.array([0.0, 0.0, 0.02]), 0.05, None, grasp.opening, "back off"
+                )
+            self.log.note(snap.time, "descent correction", why=why, shift_m=round(side * shift, 4))
+            center = center + side * shift * axis[:2]
+            yield from self.move_line(model, side * shift * axis, 0.04, None, grasp.opening, "re-centre")
+            rest = yield from self.rest_forces()
+        moved = target.moved_to((float(center[0]), float(center[1])))
+        if moved != target:
+            self.bb.target = moved
+            self.bb.plan = _replace_target(grasp, moved)
+        self.feedback_message = f"at the grasp pose after {corrections} corrections"
+
+
+def _replace_target(grasp: GraspPlan, target: ObjectEstimate) -> GraspPlan:
+    pose = grasp.grasp.copy()
+    pose[:2, 3] = target.center_xy
+    return GraspPlan(
+        target,
+        grasp.closing_yaw,
+        grasp.width_across,
+        grasp.opening,
+        grasp.grasp_z,
+        grasp.pregrasp,
+        pose,
+        grasp.q_pregrasp,
+        grasp.descent,
+        grasp.table_z,
+    )
+
+
+def _touch_guard(rest: np.ndarray, touch_n: float, wrist_rest: np.ndarray):
+    def guard(snap: Snapshot) -> str | None:
+        forces = finger_forces(snap.taxels, rest)
+        if forces.max() > touch_n:
+            return f"finger pad touch ({forces.max():.1f} N)"
+        push = float(np.linalg.norm(snap.wrench[:3] - wrist_rest))
+        if push > WRIST_TOUCH_N:
+            return f"wrist touch ({push:.1f} N)"
+        return None
+
+    return guard
+
+
+def _finger_on_top(snap: Snapshot) -> float:
+    """+1 when the left finger (at +y of the tool) pressed on something below it, else -1.
+
+    An upward push at the fingertip at +y gives a torque about the sensor's x axis whose
+    sign tells the side (measured in simulation with the gripper pointing down).
+    """
+    return 1.0 if snap.wrench[3] > 0 else -1.0
+
+
+class CloseBlind(_GraspBehaviour):
+    """Close at the configured force and wait for the fingers to stop (no touch is read).
+
+    Writes: grip.
+    """
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        self.log.attempts += 1
+        self.log.note(self.robot.time, "grasp attempt", variant="blind")
+        yield from self.gripper(0.0, self.params.force_n, 0.1)
+        snap = self.snap
+        self.bb.grip = Grip(0.0, np.zeros(2), haptic=False, state="closed")
+        self.feedback_message = f"closed to {snap.gripper_width * 100:.1f} cm at {self.params.force_n:.0f} N"
+
+
+class CloseHaptic(_GraspBehaviour):
+    """Close by a ramped width until both pads touch, re-centring on a one-sided touch; regulate.
+
+    Writes: grip (with the regulator's width and the settled force). FAILURE when the
+    fingers close on nothing, or the grip never settles in the safe band.
+    """
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        params = self.params
+        grasp: GraspPlan = self.bb.plan
+        self.log.attempts += 1
+        self.log.note(self.robot.time, "grasp attempt", variant="haptic")
+        rest = yield from self.rest_forces()
+        model = self.local_model(exclude=grasp.target.name)
+        rule = StateRule(params.touch_n, params.hold_force_n[0], params.excessive_force_n, params.slip_rows)
+        near = grasp.width_across + 0.012
+        recentres = 0
+        while True:
+            yield
+            snap = self.snap
+            forces = finger_forces(snap.taxels, rest)
+            touching = forces > params.touch_n
+            if touching.all():
+                break
+            width = snap.gripper_width
+            shift = min(width / 2 - grasp.width_across / 2, width / 2 - 0.004)
+            if touching.any() and recentres < params.max_recentre and shift > params.recentre_min_m:
+                # One finger first, far from where both would touch: hold the width and move the
+                # tool towards that finger, which lifts it off the object instead of pushing.
+                recentres += 1
+                self.robot.set_gripper(width + 0.001, GRIP_FORCE_FLOOR, 0.1)
+                side = 1.0 if touching[0] else -1.0
+                other = 1 if touching[0] else 0
+                guard = _one_finger_guard(rest, other, params.touch_n)
+                self.log.note(
+                    snap.time,
+                    "re-centre",
+                    shift_m=round(side * shift, 4),
+                    width_m=round(width, 4),
+                    forces_n=[round(float(f), 2) for f in forces],
+                )
+                yield from self.move_line(
+                    model, side * shift * grasp.closing_axis, 0.03, guard, width + 0.002, "re-centre"
+                )
+                continue
+            if width < 0.004:
+                yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
+                raise StepFailedError("closed on nothing")
+            # The fingers are position-controlled and stiff: the force at a touch grows with how far
+            # the command leads the fingers, so near the object it leads by half a millimetre only.
+            lead = params.close_lead_m if width < near else 8 * params.close_lead_m
+            self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
+        regulator = GripRegulator(
+            self.snap.gripper_width + 0.0002,
+            rest,
+            rule,
+            params.hold_force_n,
+            params.width_step_m,
+            params.settle_periods,
+        )
+        start = self.robot.time
+        while not regulator.settled:
+            yield
+            state, w = regulator.update(self.snap)
+            self.robot.set_gripper(w, GRIP_FORCE_FLOOR, 0.1)
+            if self.robot.time - start > 3.0:
+                raise StepFailedError(
+                    f"grip did not settle: {state.value}, forces {np.round(regulator.forces, 1)} N"
+                )
+        snap = self.snap
+        self.bb.grip = Grip(
+            regulator.width,
+            rest,
+            haptic=True,
+            settled_force_n=float(np.min(regulator.forces)),
+            centroid=contact_centroid(snap.taxels),
+            state=regulator.state.value,
+            regulator=regulator,
+        )
+        self.log.note(snap.time, "grip settled", forces_n=[round(float(f), 2) for f in regulator.forces])
+        self.feedback_message = (
+            f"{regulator.state.value}: {np.round(regulator.forces, 1)} N at {regulator.width * 100:.2f} cm "
+            f"after {recentres} re-centres"
+        )
+
+
+def _one_finger_guard(rest: np.ndarray, finger: int, touch_n: float):
+    def guard(snap: Snapshot) -> str | None:
+        f = float(finger_forces(snap.taxels, rest)[finger])
+        return f"the other finger touched ({f:.1f} N)" if f > touch_n else None
+
+    return guard
+
+
+class LiftAndCheck(_GraspBehaviour):
+    """Lift a little; haptic: check the weight on the wrist and that nothing slips.
+
+    Slipping (the contact centroid drifting along the pads, or the force falling away)
+    re-grips harder within the safe ceiling; no weight sets the object down, opens and
+    fails. Blind: only the lift.
+    """
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        params = self.params
+        grasp: GraspPlan = self.bb.plan
+        grip: Grip = self.bb.grip
+        model = self.local_model(exclude=grasp.target.name)
+        up = np.array([0.0, 0.0, params.lift_check_m])
+        if not grip.haptic:
+            yield from self.move_line(model, up, 0.1, None, self.snap.gripper_width + 0.01, "lift")
+            return
+        before = []
+        for _ in range(10):
+            yield
+            before.append(self.snap.wrench[:3].copy())
+        c0 = contact_centroid(self.snap.taxels)
+        yield from self.move_line(model, up, 0.06, None, self.snap.gripper_width + 0.01, "lift")
+        regulator = grip.regulator
+        assert regulator is not None
+        for attempt in range(params.max_regrip + 1):
+            after = []
+            for _ in range(15):
+                yield
+                snap = self.snap
+                after.append(snap.wrench[:3].copy())
+            weight = vertical_load(after)
+            c1 = contact_centroid(snap.taxels)
+            forces = finger_forces(snap.taxels, grip.rest)
+            drift = 0.0 if c0 is None or c1 is None else c1 - c0
+            lost = float(forces.min()) < 0.4 * max(grip.settled_force_n, params.touch_n)
+            self.log.note(
+                snap.time,
+                "lift check",
+                weight_n=round(weight, 2),
+                drift_rows=round(drift, 2),
+                forces_n=[round(float(f), 2) for f in forces],
+            )
+            if weight < params.min_weight_n and float(forces.max()) < params.touch_n:
+                yield from self._set_down(model, grasp)
+                raise StepFailedError(
+                    f"no weight on the wrist ({weight:.2f} N) and no touch: nothing came up"
+                )
+            slipping = abs(drift) > params.slip_rows or lost or weight < params.min_weight_n
+            if not slipping:
+                grip.weight_n = weight
+                grip.centroid = c1
+                self.feedback_message = f"weight {weight:.2f} N, drift {drift:.2f} rows"
+                return
+            if attempt == params.max_regrip:
+                break
+            # Re-grip harder, within the ceiling: raise the band and let the regulator squeeze.
+            low, high = regulator.band
+            regulator.band = (
+                min(low + 2.0, params.excessive_force_n - 2.0),
+                min(high + 2.0, params.excessive_force_n - 0.5),
+            )
+            regulator.safe_run = 0
+            start = self.robot.time
+            while not regulator.settled and self.robot.time - start < 2.0:
+                yield
+                _, w = regulator.update(self.snap)
+                self.robot.set_gripper(w, GRIP_FORCE_FLOOR, 0.1)
+            grip.width_cmd = regulator.width
+            c0 = contact_centroid(self.snap.taxels)
+        yield from self._set_down(model, grasp)
+        raise StepFailedError("slipping after re-gripping: set down")
+
+    def _set_down(self, model, grasp: GraspPlan) -> Steps:
+        down = np.array([0.0, 0.0, -self.params.lift_check_m + 0.003])
+        yield from self.move_line(model, down, 0.04, None, self.snap.gripper_width + 0.01, "set down")
+        yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
+        up = np.array([0.0, 0.0, self.params.pregrasp_clearance_m])
+        yield from self.move_line(model, up, 0.1, None, grasp.opening, "back off")
+
+
+def grasp_sequence(
+    workcell: Workcell,
+    params: GraspParams,
+    keys: dict[str, str] | None = None,
+    name: str = "Grasp",
+) -> py_trees.behaviour.Behaviour:
+    """Plan Grasp -> Approach Pregrasp -> Descend To Grasp -> Close (blind or haptic) -> Lift."""
+    kw = keys or {}
+    close = (
+        CloseHaptic("Close Haptic", workcell, params, **kw)
+        if params.haptic_feedback
+        else CloseBlind("Close Blind", workcell, params, **kw)
+    )
+    return py_trees.composites.Sequence(
+        name,
+        memory=True,
+        children=[
+            PlanGrasp("Plan Grasp", workcell, params, **kw),
+            ApproachPregrasp("Approach Pregrasp", workcell, params, **kw),
+            DescendToGrasp("Descend To Grasp", workcell, params, **kw),
+            close,
+            LiftAndCheck("Lift And Check" if params.haptic_feedback else "Lift", workcell, params, **kw),
+        ],
+    )
+
+
+__all__ = [
+    "ApproachPregrasp",
+    "CloseBlind",
+    "CloseHaptic",
+    "DescendToGrasp",
+    "GraspLog",
+    "GraspState",
+    "Grip",
+    "LiftAndCheck",
+    "PlanGrasp",
+    "Status",
+    "grasp_sequence",
+]

@@ -1,0 +1,341 @@
+"""Grasp planning from what the robot believes about an object: a footprint, a yaw and a height.
+
+A grasp is a top-down pinch: the tool's z axis points down, the fingers close along
+the tool's y axis at the angle ``closing_yaw`` in the table plane. From an estimate
+(centre, footprint, yaw, height) this module chooses the closing direction (across
+the box's narrower side, or for a cylinder any direction), the opening (the width
+across plus a margin per side for the estimate's error), the grasp height (the pads
+on the object, the gripper body above its top, the fingertips above the table), a
+pre-grasp pose above, and the straight descent between them; both are checked for
+collisions against the table, the bin and the *other* hypotheses.
+
+Only what the robot knows enters here: the workcell and its hypotheses, never the
+true objects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from robots import model as rm
+from robots.kinematics import ik
+from skills.motion.cartesian import straight_line
+from skills.motion.collision import CollisionModel
+from skills.motion.obstacles import BoxObstacle, bin_obstacles, hypothesis_obstacle, table_obstacle
+from skills.workcell import Workcell
+
+PAD_HALF_LENGTH = rm.FINGERTIP_PAD_SIZE[2] / 2
+# The gripper body's underside sits this far above the TCP (the fingers below it carry the pads).
+BODY_ABOVE_TCP = rm.FINGER_LENGTH - PAD_HALF_LENGTH
+# The fingertips reach this far below the TCP.
+TIPS_BELOW_TCP = PAD_HALF_LENGTH
+FINGER_THICKNESS = rm.FINGER_SIZE[1] + rm.FINGERTIP_PAD_SIZE[1]
+MAX_OPENING = 2 * rm.MAX_HALF_STROKE
+
+
+@runtime_checkable
+class GraspTarget(Protocol):
+    """What a grasp needs to know about an object: a standing box (cylinders: a square footprint).
+
+    Attributes:
+        center_xy: the footprint's centre in the world (m).
+        size_xy: the footprint's full extent along its own x and y (m).
+        yaw: the footprint's rotation about the world z axis (rad).
+        height: how tall it stands above the table (m).
+    """
+
+    @property
+    def center_xy(self) -> tuple[float, float]: ...
+
+    @property
+    def size_xy(self) -> tuple[float, float]: ...
+
+    @property
+    def yaw(self) -> float: ...
+
+    @property
+    def height(self) -> float: ...
+
+
+@dataclass(frozen=True)
+class ObjectEstimate:
+    """A plain `GraspTarget`: what the robot believes about one object.
+
+    ``round`` marks a footprint that looks round (any closing direction will do).
+    """
+
+    name: str
+    center_xy: tuple[float, float]
+    size_xy: tuple[float, float]
+    yaw: float
+    height: float
+    round: bool = False
+    confidence: float = 1.0
+
+    def moved_to(self, center_xy: tuple[float, float]) -> ObjectEstimate:
+        return ObjectEstimate(
+            self.name, center_xy, self.size_xy, self.yaw, self.height, self.round, self.confidence
+        )
+
+
+def as_estimate(target: object, name: str = "object") -> ObjectEstimate:
+    """Any hypothesis-like object as an `ObjectEstimate`.
+
+    Accepts a `GraspTarget`, or the exploration's hypothesis with ``position`` (x, y[, z]),
+    ``size`` or ``footprint`` (x, y), ``yaw`` and ``height`` (and optionally ``name``,
+    ``shape``, ``confidence``), so the grasp does not depend on how exploration stores them.
+    """
+    if isinstance(target, ObjectEstimate):
+        return target
+
+    def first(*names: str, default: object = None) -> object:
+        for n in names:
+            if hasattr(target, n):
+                value = getattr(target, n)
+                return value() if callable(value) else value
+        if default is None:
+            raise AttributeError(f"{type(target).__name__} has none of {names}")
+        return default
+
+    center = first("center_xy", "position", "center")
+    size = first("size_xy", "footprint", "size", "extent")
+    yaw = float(first("yaw", default=0.0))  # type: ignore[arg-type]
+    height = float(first("height", default=0.2))  # type: ignore[arg-type]
+    shape = str(first("shape", default=""))
+    label = str(first("name", "label", "id", default=name))
+    confidence = float(first("confidence", default=1.0))  # type: ignore[arg-type]
+    cx, cy = (float(v) for v in list(center)[:2])  # type: ignore[call-overload]
+    sx, sy = (float(v) for v in list(size)[:2])  # type: ignore[call-overload]
+    is_round = shape == "cylinder" or (shape == "" and abs(sx - sy) < 0.1 * max(sx, sy, 1e-6))
+    return ObjectEstimate(label, (cx, cy), (sx, sy), yaw, height, is_round, confidence)
+
+
+class GraspParams(BaseModel):
+    """The grasp skill's parameters (a scenario's ``skills: grasp:`` overrides them)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    haptic_feedback: bool = True
+    """True: the taxels drive closing, re-centring and force; False: close at `force_n` and lift."""
+    opening_margin_m: float = Field(0.025, ge=0.0, le=0.06)
+    """Opening beyond the estimated width, per side: the error the estimate may have."""
+    depth_below_top_m: float = Field(0.045, gt=0.0)
+    """TCP (pad centre) below the object's top: pads on the object, the body above it."""
+    body_clearance_m: float = Field(0.012, ge=0.0)
+    """Least gap between the gripper body and the object's top."""
+    tip_clearance_m: float = Field(0.012, ge=0.0)
+    """Least gap between the fingertips and the table."""
+    pregrasp_clearance_m: float = Field(0.05, gt=0.0)
+    """Fingertips this far above the object's top before the descent."""
+    hypothesis_margin_m: float = Field(0.02, ge=0.0)
+    """Other hypotheses are grown by this much for collision checks."""
+    approach_speed: float = Field(0.7, gt=0.0, le=1.0)
+    """Speed scale of the free-space move to the pre-grasp pose."""
+    descent_speed_m_s: float = Field(0.08, gt=0.0)
+    force_n: float = Field(40.0, ge=rm.GRIP_FORCE_RANGE[0], le=rm.GRIP_FORCE_RANGE[1])
+    """Blind grasp: the force the gripper closes at."""
+    close_lead_m: float = Field(0.0005, gt=0.0)
+    """Haptic grasp: how far the commanded width leads the fingers once near the object."""
+    touch_n: float = Field(0.5, gt=0.0)
+    """Force on a finger pad (above its rest reading) that counts as a touch."""
+    hold_force_n: tuple[float, float] = (4.0, 8.0)
+    """The safe band of the weaker finger's force (N)."""
+    excessive_force_n: float = Field(11.0, gt=0.0)
+    """Above this on either finger the grasp is excessive (below any fragile object's break force)."""
+    width_step_m: float = Field(0.00005, gt=0.0)
+    """Force regulation: the commanded width moves by this much per control period."""
+    settle_periods: int = Field(10, ge=1)
+    """Consecutive safe periods before the grasp counts as settled (seed 003: ten)."""
+    max_recentre: int = Field(3, ge=0)
+    recentre_min_m: float = Field(0.004, ge=0.0)
+    """A one-sided touch re-centres the tool only if the other finger is further off than this."""
+    lift_check_m: float = Field(0.03, gt=0.0)
+    min_weight_n: float = Field(0.5, gt=0.0)
+    """Weight on the wrist that says the object came up with the fingers."""
+    slip_rows: float = Field(1.5, gt=0.0)
+    """Drift of the contact centroid along the pads (taxel rows) that counts as slip."""
+    max_regrip: int = Field(2, ge=0)
+    planning_time_s: float = Field(1.0, gt=0.0)
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """A planned grasp of one estimate.
+
+    Attributes:
+        target: the estimate it was planned for.
+        closing_yaw: the fingers close along (cos, sin) of this angle (rad).
+        width_across: the estimate's width between the fingers (m).
+        opening: the gripper opening for the descent (m).
+        grasp_z: TCP height at the grasp (m, world).
+        pregrasp: 4x4 tool pose above the object.
+        grasp: 4x4 tool pose at the grasp.
+        q_pregrasp: joints at the pre-grasp pose.
+        descent: (n, 6) joint path of the straight descent, from q_pregrasp.
+        table_z: the table top it stands on (m).
+    """
+
+    target: ObjectEstimate
+    closing_yaw: float
+    width_across: float
+    opening: float
+    grasp_z: float
+    pregrasp: np.ndarray
+    grasp: np.ndarray
+    q_pregrasp: np.ndarray
+    descent: np.ndarray
+    table_z: float = 0.0
+
+    @property
+    def closing_axis(self) -> np.ndarray:
+        """Unit vector (world) from the right finger to the left one."""
+        return np.array([math.cos(self.closing_yaw), math.sin(self.closing_yaw), 0.0])
+
+    @property
+    def hang_below_tcp(self) -> float:
+        """How far the object's bottom hangs below the TCP once lifted without slip (m)."""
+        return self.grasp_z - self.table_z
+
+
+class GraspPlanError(RuntimeError):
+    """No grasp of this estimate is reachable and free: the message says why."""
+
+
+def down_pose(xyz: tuple[float, float, float] | np.ndarray, closing_yaw: float) -> np.ndarray:
+    """The tool pose pointing down, fingers closing along ``closing_yaw``."""
+    y = np.array([math.cos(closing_yaw), math.sin(closing_yaw), 0.0])
+    z = np.array([0.0, 0.0, -1.0])
+    pose = np.eye(4)
+    pose[:3, 0] = np.cross(y, z)
+    pose[:3, 1] = y
+    pose[:3, 2] = z
+    pose[:3, 3] = xyz
+    return pose
+
+
+def reference_q(xy: tuple[float, float]) -> np.ndarray:
+    """The home posture turned towards a point: elbow up, tool down (the IK branch to prefer)."""
+    q = np.array(rm.HOME, dtype=float)
+    q[0] = math.pi + math.atan2(xy[1], xy[0])
+    return q
+
+
+def known_obstacles(
+    workcell: Workcell, hypotheses: list[ObjectEstimate], margin: float, exclude: str | None = None
+) -> list[BoxObstacle]:
+    """The table, the bin and every hypothesis except ``exclude``, as collision boxes."""
+    z0 = workcell.table_height
+    obstacles = [table_obstacle(workcell.table_center, workcell.table_size, z0)]
+    obstacles += bin_obstacles(workcell.bin_position, workcell.bin_size, workcell.bin_wall, z0)
+    seen = set()
+    for h in hypotheses:
+        if h.name != exclude and h.name not in seen:
+            seen.add(h.name)
+            obstacles.append(
+                hypothesis_obstacle(
+                    f"hypothesis {h.name}", h.center_xy, h.size_xy, h.yaw, h.height, margin, z0
+                )
+            )
+    return obstacles
+
+
+def collision_model(
+    workcell: Workcell,
+    hypotheses: list[ObjectEstimate],
+    margin: float,
+    exclude: str | None = None,
+    base_z: float | None = None,
+) -> CollisionModel:
+    """A collision model of what the robot knows (its base stands at table height by default)."""
+    z = workcell.table_height if base_z is None else base_z
+    return CollisionModel(known_obstacles(workcell, hypotheses, margin, exclude), base_z=z)
+
+
+def closing_candidates(target: ObjectEstimate, wrist_yaw: float) -> list[tuple[float, float]]:
+    """(closing yaw, width across) to try, best first.
+
+    A box closes across its narrower side first; a round footprint in any direction,
+    starting from the one the wrist already has (least turning of joint 6).
+    """
+    sx, sy = target.size_xy
+    if target.round:
+        width = max(sx, sy)
+        yaws = [wrist_yaw + k * math.pi / 6 * s for k in range(4) for s in ((1,) if k == 0 else (1, -1))]
+        return [(y, width) for y in yaws]
+    options = [(target.yaw, sx), (target.yaw + math.pi / 2, sy)]
+    options.sort(key=lambda o: o[1])
+    return options
+
+
+def _nearest_half_turn(angle: float, reference: float) -> float:
+    """The angle + k*pi nearest the reference (a parallel gripper is symmetric)."""
+    return angle + math.pi * round((reference - angle) / math.pi)
+
+
+def grasp_height(target: ObjectEstimate, params: GraspParams, table_z: float) -> float:
+    """TCP height of the grasp: pads on the object, body above its top, tips above the table."""
+    top = table_z + target.height
+    z = top - params.depth_below_top_m
+    z = max(z, top - BODY_ABOVE_TCP + params.body_clearance_m)  # the body must stay above the top
+    z = min(z, top - PAD_HALF_LENGTH * 0.4)  # most of the pad on the object
+    return max(z, table_z + TIPS_BELOW_TCP + params.tip_clearance_m)
+
+
+def tool_yaw(q: np.ndarray) -> float:
+    """The closing direction of the tool at q (rad), for a tool pointing down."""
+    from robots.kinematics import tool_pose
+
+    y = tool_pose(q)[:3, 1]
+    return math.atan2(y[1], y[0])
+
+
+def plan_grasp(
+    target: ObjectEstimate,
+    hypotheses: list[ObjectEstimate],
+    workcell: Workcell,
+    params: GraspParams,
+    model: CollisionModel | None = None,
+) -> GraspPlan:
+    """The first reachable, collision-free top-down grasp of the target.
+
+    Raises:
+        GraspPlanError: the object is too wide for the gripper, or no candidate is
+            reachable and free (the reason of the last one is given).
+    """
+    table_z = workcell.table_height
+    model = model or collision_model(workcell, hypotheses, params.hypothesis_margin_m, exclude=target.name)
+    base = model.base_pose
+    q_ref = reference_q(target.center_xy)
+    z = grasp_height(target, params, table_z)
+    top = table_z + target.height
+    pre_z = top + params.pregrasp_clearance_m + TIPS_BELOW_TCP
+    reason = "no candidate"
+    home_yaw = _nearest_half_turn(tool_yaw(q_ref), 0.0)
+    for yaw, width in closing_candidates(target, home_yaw):
+        if width + 0.004 > MAX_OPENING:
+            reason = f"{width * 100:.1f} cm across is wider than the gripper opens"
+            continue
+        yaw = _nearest_half_turn(yaw, home_yaw)
+        opening = min(MAX_OPENING, width + 2 * params.opening_margin_m)
+        cx, cy = target.center_xy
+        grasp = down_pose((cx, cy, z), yaw)
+        pre = down_pose((cx, cy, pre_z), yaw)
+        branches = ik(pre, q_ref, base=base)
+        if len(branches) == 0:
+            reason = "pre-grasp pose out of reach"
+            continue
+        q_pre = branches[0]
+        if (pair := model.first_collision(q_pre, opening)) is not None:
+            reason = f"pre-grasp in collision: {pair}"
+            continue
+        line = straight_line(model, q_pre, grasp, step_m=0.01, gripper_width=opening)
+        if not line.ok:
+            reason = f"descent: {line.reason}"
+            continue
+        return GraspPlan(target, yaw, width, opening, z, pre, grasp, q_pre, line.path, table_z)
+    raise GraspPlanError(reason)

@@ -1,0 +1,248 @@
+"""Place in bin: carry the held object above the known bin, lower it, open, confirm the release by touch.
+
+The bin's place is known (the workcell), so the carry is planned, not felt: up to a
+height where the hanging object clears the bin's walls and every other hypothesis,
+across to a slot above the bin (slots spread along the bin so objects do not land
+on each other), straight down to just above the floor, open. The release is
+confirmed by touch, not assumed: the finger pads back at their rest reading and
+the weight gone from the wrist. Then the tool retreats straight up. Whether the
+object is in the bin is the judge's to say.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from py_trees.common import Access
+from pydantic import BaseModel, ConfigDict, Field
+
+from robots.kinematics import ik, tool_pose
+from skills.grasp import GRIP_FORCE_FLOOR, WRIST_TOUCH_N, Grip, _GraspBehaviour, vertical_load
+from skills.grasp_motion import StepFailedError, Steps
+from skills.grasp_plan import GraspParams, GraspPlan, collision_model, down_pose, reference_q
+from skills.grasp_state import finger_forces
+from skills.guards import GuardSpec
+from skills.motion.planner import plan as plan_joints
+from skills.workcell import Workcell
+
+# The gripper's own pad (10) may brush the object it carries; the arm's pads guard the carry.
+CARRY_GUARD = GuardSpec(pads=tuple(range(10)))
+
+
+class PlaceParams(BaseModel):
+    """The place skill's parameters (a scenario's ``skills: place:`` overrides them)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    carry_clearance_m: float = Field(0.06, gt=0.0)
+    """The hanging object's bottom stays this far above the bin walls and other hypotheses."""
+    slip_allowance_m: float = Field(0.015, ge=0.0)
+    """Extra hang assumed below the grasp, for an object that slid in the fingers."""
+    release_gap_m: float = Field(0.02, ge=0.0)
+    """The object's bottom this far above the bin floor when the fingers open."""
+    slots: int = Field(3, ge=1)
+    """Places along the bin's longer side, used in turn."""
+    slot_margin_m: float = Field(0.075, ge=0.0)
+    carry_speed: float = Field(0.8, gt=0.0, le=1.0)
+    lower_speed_m_s: float = Field(0.15, gt=0.0)
+    lift_speed_m_s: float = Field(0.2, gt=0.0)
+    open_extra_m: float = Field(0.03, ge=0.0)
+    """Open this much wider than the object to let go (the walls are near)."""
+    release_timeout_s: float = Field(1.5, gt=0.0)
+    planning_time_s: float = Field(1.0, gt=0.0)
+
+
+def bin_slot(workcell: Workcell, index: int, params: PlaceParams) -> tuple[float, float]:
+    """The xy of slot ``index`` (cycled): spread along the bin's longer inner side."""
+    (bx, by), (sx, sy, _) = workcell.bin_position, workcell.bin_size
+    long_x = sx >= sy
+    inner = (sx if long_x else sy) - 2 * workcell.bin_wall
+    half = max(0.0, inner / 2 - params.slot_margin_m)
+    # The middle first, then the sides: the first object lands where there is most room.
+    order = sorted(range(params.slots), key=lambda i: abs(i - (params.slots - 1) / 2))
+    k = order[index % params.slots]
+    offset = 0.0 if params.slots == 1 else -half + 2 * half * k / (params.slots - 1)
+    return (bx + offset, by) if long_x else (bx, by + offset)
+
+
+def carry_height(workcell: Workcell, plan: GraspPlan, others_tops: list[float], params: PlaceParams) -> float:
+    """TCP height for the carry: the hanging object clears the bin and every other hypothesis."""
+    z0 = workcell.table_height
+    tops = [z0 + workcell.bin_size[2], *others_tops]
+    return max(tops) + params.carry_clearance_m + plan.hang_below_tcp + params.slip_allowance_m
+
+
+class _PlaceBehaviour(_GraspBehaviour):
+    def __init__(
+        self,
+        name: str,
+        workcell: Workcell,
+        grasp_params: GraspParams,
+        params: PlaceParams,
+        placed_key: str = "/grasp/placed",
+        **keys: str,
+    ) -> None:
+        super().__init__(name, workcell, grasp_params, **keys)
+        self.place = params
+        self.bb.register_key("placed", Access.WRITE, remap_to=placed_key)
+
+    def carry_z(self) -> float:
+        grasp: GraspPlan = self.bb.plan
+        z0 = self.workcell.table_height
+        tops = [z0 + h.height for h in self.others() if h.name != grasp.target.name]
+        return carry_height(self.workcell, grasp, tops, self.place)
+
+    def carry_model(self):
+        grasp: GraspPlan = self.bb.plan
+        return collision_model(
+            self.workcell, self.others(), self.params.hypothesis_margin_m, exclude=grasp.target.name
+        )
+
+
+class CarryToBin(_PlaceBehaviour):
+    """Lift to the carry height and move above the next free slot of the bin."""
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        model = self.carry_model()
+        z_carry = self.carry_z()
+        here = tool_pose(self.robot.commanded_q, model.base_pose)
+        width = self.snap.gripper_width + 0.01
+        if here[2, 3] < z_carry:
+            up = np.array([0.0, 0.0, z_carry - here[2, 3]])
+            yield from self.move_line(
+                model, up, self.place.lift_speed_m_s, None, width, "lift to carry height"
+            )
+        index = int(self.bb.get("placed") or 0) if self.bb.exists("placed") else 0
+        slot = bin_slot(self.workcell, index, self.place)
+        bin_long_x = self.workcell.bin_size[0] >= self.workcell.bin_size[1]
+        closing = math.pi / 2 if bin_long_x else 0.0  # fingers open across the bin's short side
+        above = down_pose((slot[0], slot[1], z_carry), closing)
+        q_ref = reference_q(slot)
+        q_ref[5] = self.robot.commanded_q[5]
+        branches = [q for q in ik(above, q_ref, base=model.base_pose) if model.is_valid(q, width)]
+        if not branches:
+            raise StepFailedError("no free arm pose above the bin")
+        result = plan_joints(
+            model,
+            self.robot.commanded_q,
+            branches[0],
+            time_budget_s=self.place.planning_time_s,
+            seed=0,
+            gripper_width=width,
+        )
+        if not result.ok:
+            raise StepFailedError(f"no path to the bin: {result.reason}")
+        path = _raise_dips(result.path, z_carry - 0.02, model.base_pose)
+        motion = yield from self.move_joints(path[1:], self.place.carry_speed, self.guard(CARRY_GUARD))
+        if motion.reason:
+            raise StepFailedError(f"touched on the way: {motion.reason}")
+        self.feedback_message = f"above bin slot {index}"
+
+
+def _raise_dips(path: np.ndarray, min_tcp_z: float, base: np.ndarray) -> np.ndarray:
+    """The path, checked so the tool (and what hangs from it) never dips below min_tcp_z.
+
+    Joint moves between two poses at one height sag or bulge a little; a sag below the
+    limit is answered by raising the arm (shoulder and elbow) at the worst point.
+    """
+    dense = [path[0]]
+    for a, b in itertools.pairwise(path):
+        n = max(2, int(np.max(np.abs(b - a)) / 0.05))
+        dense.extend(a + (b - a) * t for t in np.linspace(0, 1, n)[1:])
+    zs = np.array([tool_pose(q, base)[2, 3] for q in dense])
+    if zs.min() >= min_tcp_z:
+        return path
+    worst = dense[int(np.argmin(zs))].copy()
+    worst[1] -= 0.15  # shoulder up
+    return np.vstack([path[0], worst, path[-1]])
+
+
+class LowerIntoBin(_PlaceBehaviour):
+    """Lower straight down to just above the bin floor (a wrist touch stops it), then open."""
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        grasp: GraspPlan = self.bb.plan
+        grip: Grip = self.bb.grip
+        model = self.carry_model()
+        z0 = self.workcell.table_height
+        z_release = z0 + self.workcell.bin_wall + grasp.hang_below_tcp + self.place.release_gap_m
+        here = tool_pose(self.robot.commanded_q, model.base_pose)
+        width = self.snap.gripper_width
+        # The hanging object is not in the collision model: it is lowered only as far as its
+        # bottom may go, the release gap above the floor.
+        wrist_rest = self.snap.wrench[:3].copy()
+
+        def guard(snap):
+            push = float(np.linalg.norm(snap.wrench[:3] - wrist_rest))
+            return f"wrist touch ({push:.1f} N)" if push > WRIST_TOUCH_N else None
+
+        down = np.array([0.0, 0.0, z_release - here[2, 3]])
+        yield from self.move_line(
+            model, down, self.place.lower_speed_m_s, guard, width + 0.01, "lower into bin"
+        )
+        grip.holding = False
+        open_to = min(width + self.place.open_extra_m, grasp.opening)
+        yield from self.gripper(open_to, GRIP_FORCE_FLOOR, 0.16)
+        self.feedback_message = f"opened to {open_to * 100:.1f} cm"
+
+
+class ConfirmRelease(_PlaceBehaviour):
+    """Released? The finger pads back at their rest reading and the weight gone from the wrist."""
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        grip: Grip = self.bb.grip
+        start = self.robot.time
+        window: list[np.ndarray] = []
+        while True:
+            yield
+            snap = self.snap
+            window = [*window[-9:], snap.wrench[:3].copy()]
+            forces = finger_forces(snap.taxels, grip.rest)
+            free = float(np.max(forces)) < self.params.touch_n
+            weight = vertical_load(window)
+            if free and len(window) >= 10 and weight < self.params.min_weight_n:
+                break
+            if self.robot.time - start > self.place.release_timeout_s:
+                raise StepFailedError(f"still holding: pads {np.round(forces, 1)} N, wrist {weight:.2f} N")
+        placed = int(self.bb.get("placed") or 0) if self.bb.exists("placed") else 0
+        self.bb.placed = placed + 1
+        self.log.note(snap.time, "released", slot=placed)
+        self.feedback_message = "pads at rest, no weight"
+
+
+class Retreat(_PlaceBehaviour):
+    """Straight up out of the bin to the carry height."""
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        model = self.carry_model()
+        here = tool_pose(self.robot.commanded_q, model.base_pose)
+        up = np.array([0.0, 0.0, max(0.0, self.carry_z() - here[2, 3])])
+        yield from self.move_line(
+            model, up, self.place.lift_speed_m_s, None, self.snap.gripper_width + 0.005, "retreat"
+        )
+        self.feedback_message = "out of the bin"
+
+
+def place_sequence(
+    workcell: Workcell, grasp_params: GraspParams, params: PlaceParams, keys: dict[str, str] | None = None
+):
+    """Carry To Bin -> Lower Into Bin -> Released? -> Retreat."""
+    import py_trees
+
+    kw = keys or {}
+    return py_trees.composites.Sequence(
+        "Place In Bin",
+        memory=True,
+        children=[
+            CarryToBin("Carry To Bin", workcell, grasp_params, params, **kw),
+            LowerIntoBin("Lower Into Bin", workcell, grasp_params, params, **kw),
+            ConfirmRelease("Released?", workcell, grasp_params, params, **kw),
+            Retreat("Retreat", workcell, grasp_params, params, **kw),
+        ],
+    )

@@ -1,0 +1,190 @@
+"""Grasp skills on one known object in simulation: blind vs haptic, an estimate 2 cm off, a glass.
+
+The world and the judge are read here only to set the scene up (the estimate the
+robot is handed) and to check what happened; the skills never see them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Access, Status
+
+from skills.calibrate import CalibrateSkin
+from skills.grasp import grasp_sequence
+from skills.grasp_plan import (
+    GraspParams,
+    GraspPlanError,
+    ObjectEstimate,
+    closing_candidates,
+    grasp_height,
+    plan_grasp,
+)
+from skills.grasp_state import GraspState, StateRule, classify, contact_centroid
+from skills.verify import VerifyGrasp
+from tasks.episode import start_episode, workcell
+from tasks.registry import task_names
+from worlds.scenario import load_scenario
+
+CAN = "{name: can, shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}"
+GLASS = "{name: glass, shape: cylinder, radius: 0.03, height: 0.15, mass: 0.2, fragile: {break_force_n: 15}}"
+
+
+def one_object_scenario(tmp_path: Path, spec: str, name: str = "one") -> Path:
+    """A scenario whose single object stands at (0.70, 0.0): the region is a point."""
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(
+        f"name: {name}\ntask: skin_check\nseed: 1\n"
+        "world:\n  region: {x: [0.70, 0.7001], y: [0.0, 0.0001]}\n"
+        f"  objects:\n    - {spec}\n"
+        "budget: {robot_time_s: 120}\n"
+    )
+    return path
+
+
+@dataclass
+class Outcome:
+    status: Status
+    reason: str | None
+    verdict: dict
+    lifted_m: float
+    events: list
+    robot_time_s: float
+
+
+def run_skills(scenario_path: Path, make_tree, offset_xy=(0.0, 0.0), max_s: float = 40.0) -> Outcome:
+    """Calibrate, then run the tree on the object's estimate (the truth moved by offset_xy)."""
+    scenario = load_scenario(scenario_path, tasks=task_names())
+    episode = start_episode(scenario, 1)
+    try:
+        cell = workcell(scenario)
+        obj = episode.judge.world.objects[0]
+        x, y, z0 = obj.initial_position
+        estimate = ObjectEstimate(
+            obj.name, (x + offset_xy[0], y + offset_xy[1]), obj.footprint, obj.initial_yaw, obj.height, True
+        )
+        bb = py_trees.blackboard.Client(name="test setup")
+        for key, value in (("/grasp/target", estimate), ("/grasp/hypotheses", [estimate])):
+            bb.register_key(key, Access.WRITE)
+            bb.set(key, value)
+        root = py_trees.composites.Sequence("Test", memory=True, children=[CalibrateSkin(), make_tree(cell)])
+        episode.tree = py_trees.trees.BehaviourTree(root)
+        episode.tree.visitors.append(episode.observer)
+        episode.tree.setup(robot=episode.robot)
+        status = Status.RUNNING
+        while status in (Status.RUNNING, Status.INVALID) and episode.robot.time < max_s:
+            status = episode.tick()
+        z = episode.client.getBasePositionAndOrientation(obj.body)[0][2]
+        log = py_trees.blackboard.Blackboard.storage.get("/grasp/log")
+        return Outcome(
+            status,
+            episode.observer.reason(),
+            episode.judge.evaluate(),
+            z - z0,
+            log.events if log else [],
+            episode.robot.time,
+        )
+    finally:
+        episode.client.disconnect()
+        py_trees.blackboard.Blackboard.clear()
+
+
+def pick(haptic: bool):
+    def make(cell):
+        params = GraspParams(haptic_feedback=haptic)
+        return py_trees.composites.Sequence(
+            "Pick", memory=True, children=[grasp_sequence(cell, params), VerifyGrasp()]
+        )
+
+    return make
+
+
+def test_blind_grasp_on_an_exact_estimate_lifts_the_object(tmp_path: Path) -> None:
+    out = run_skills(one_object_scenario(tmp_path, CAN), pick(haptic=False))
+    assert out.status == Status.SUCCESS, out.reason
+    assert out.lifted_m == pytest.approx(0.03, abs=0.005)
+    assert out.verdict["objects"][0]["max_moved_m"] < 0.005
+
+
+def test_two_cm_off_blind_pushes_while_haptic_recentres(tmp_path: Path) -> None:
+    path = one_object_scenario(tmp_path, CAN)
+    blind = run_skills(path, pick(haptic=False), offset_xy=(0.02, 0.0))
+    pushed = blind.verdict["objects"][0]["max_moved_m"]
+    assert blind.status == Status.FAILURE or pushed > 0.01
+    haptic = run_skills(path, pick(haptic=True), offset_xy=(0.02, 0.0))
+    assert haptic.status == Status.SUCCESS, haptic.reason
+    assert haptic.lifted_m > 0.025
+    assert haptic.verdict["objects"][0]["max_moved_m"] < 0.005
+    assert any(e["event"] == "re-centre" for e in haptic.events)
+
+
+def test_haptic_force_regulation_keeps_a_glass_whole(tmp_path: Path) -> None:
+    path = one_object_scenario(tmp_path, GLASS, "glass")
+    blind = run_skills(path, pick(haptic=False))
+    assert blind.verdict["objects"][0]["broken"]  # 25 N is the RG6's least force: too much
+    haptic = run_skills(path, pick(haptic=True))
+    assert haptic.status == Status.SUCCESS, haptic.reason
+    glass = haptic.verdict["objects"][0]
+    assert not glass["broken"] and glass["max_force_n"] < 12.0
+    assert haptic.lifted_m > 0.025
+
+
+# -- planning and the grasp state, without a simulator ----------------------------------------------
+
+
+def _cell():
+    from skills.workcell import Workcell
+
+    return Workcell(
+        (0.45, 0.0), (1.2, 0.9), 0.0, (-0.1, 0.8), (0.4, 0.3, 0.15), 0.01, (0.45, 1.0), (-0.45, 0.45)
+    )
+
+
+def test_a_box_is_grasped_across_its_narrower_side() -> None:
+    box = ObjectEstimate("box", (0.7, 0.1), (0.12, 0.06), math.radians(30), 0.18)
+    yaw, width = closing_candidates(box, 0.0)[0]
+    assert width == pytest.approx(0.06)
+    assert math.isclose(math.cos(2 * (yaw - (math.radians(30) + math.pi / 2))), 1.0, abs_tol=1e-9)
+    plan = plan_grasp(box, [box], _cell(), GraspParams())
+    assert plan.opening == pytest.approx(0.06 + 0.05)
+    assert plan.grasp[:3, 2] == pytest.approx([0, 0, -1])
+    # the pads sit on the object and the gripper body above its top
+    assert plan.grasp_z == pytest.approx(grasp_height(box, GraspParams(), 0.0))
+    assert 0.18 - 0.064 < plan.grasp_z < 0.18 - 0.01
+
+
+def test_too_wide_an_object_is_refused_with_the_reason() -> None:
+    wide = ObjectEstimate("crate", (0.7, 0.0), (0.2, 0.2), 0.0, 0.1)
+    with pytest.raises(GraspPlanError, match="wider than the gripper"):
+        plan_grasp(wide, [wide], _cell(), GraspParams())
+
+
+def test_a_neighbour_in_the_fingers_way_turns_the_grasp() -> None:
+    can = ObjectEstimate("can", (0.7, 0.0), (0.07, 0.07), 0.0, 0.2, round=True)
+    free = plan_grasp(can, [can], _cell(), GraspParams())
+    axis = free.closing_axis[:2]
+    # a neighbour 11 cm away along the free plan's closing axis: the open fingers would hit it
+    neighbour = ObjectEstimate(
+        "other", tuple(np.array(can.center_xy) + 0.11 * axis), (0.07, 0.07), 0.0, 0.2, True
+    )
+    turned = plan_grasp(can, [can, neighbour], _cell(), GraspParams())
+    assert abs(float(np.dot(turned.closing_axis[:2], axis))) < 0.95
+
+
+def test_grasp_states_from_finger_forces() -> None:
+    rule = StateRule(touch_n=0.5, hold_floor_n=4.0, excessive_n=11.0, slip_rows=1.5)
+    assert classify(np.array([0.1, 6.0]), rule) is GraspState.NO_CONTACT
+    assert classify(np.array([2.0, 3.0]), rule) is GraspState.SLIDING
+    assert classify(np.array([5.0, 6.0]), rule) is GraspState.SAFE
+    assert classify(np.array([5.0, 6.0]), rule, drift_rows=2.0) is GraspState.SLIDING
+    assert classify(np.array([5.0, 12.0]), rule) is GraspState.EXCESSIVE
+    grid = np.zeros((2, 13, 6))
+    grid[:, 4, 2] = 3.0
+    grid[:, 6, 2] = 1.0
+    assert contact_centroid(grid) == pytest.approx(4.5)
+    assert contact_centroid(np.zeros((2, 13, 6))) is None

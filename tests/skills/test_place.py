@@ -1,0 +1,46 @@
+"""Place in bin: grasp a can, carry it to the known bin, release it and confirm the release by touch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import py_trees
+from py_trees.common import Status
+
+from skills.grasp import grasp_sequence
+from skills.grasp_plan import GraspParams
+from skills.place import PlaceParams, bin_slot, place_sequence
+from skills.verify import VerifyGrasp
+from skills.workcell import Workcell
+from tests.skills.test_grasp import CAN, one_object_scenario, run_skills
+
+
+def test_a_held_can_lands_in_the_bin_and_the_release_is_felt(tmp_path: Path) -> None:
+    def make(cell):
+        params = GraspParams(haptic_feedback=True)
+        return py_trees.composites.Sequence(
+            "Pick And Place",
+            memory=True,
+            children=[
+                grasp_sequence(cell, params),
+                VerifyGrasp(),
+                place_sequence(cell, params, PlaceParams()),
+            ],
+        )
+
+    out = run_skills(one_object_scenario(tmp_path, CAN), make)
+    assert out.status == Status.SUCCESS, out.reason
+    can = out.verdict["objects"][0]
+    assert can["in_bin"] and not can["toppled"]
+    assert [e["event"] for e in out.events][-1] == "released"
+
+
+def test_bin_slots_spread_along_the_longer_side_middle_first() -> None:
+    cell = Workcell(
+        (0.45, 0.0), (1.2, 0.9), 0.0, (-0.1, 0.8), (0.4, 0.3, 0.15), 0.01, (0.45, 1.0), (-0.45, 0.45)
+    )
+    slots = [bin_slot(cell, k, PlaceParams()) for k in range(4)]
+    assert slots[0] == (-0.1, 0.8)
+    assert {round(s[0], 3) for s in slots[1:3]} == {round(-0.1 - 0.115, 3), round(-0.1 + 0.115, 3)}
+    assert all(s[1] == 0.8 for s in slots)
+    assert slots[3] == slots[0]

@@ -32,6 +32,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from robots import model as rm
+from robots.kinematics import tool_pose
 from robots.snapshot import Snapshot
 from skills.grasp_motion import RobotProcedure, StepFailedError, Steps
 from skills.grasp_plan import (
@@ -50,6 +51,7 @@ from skills.motion.planner import plan as plan_joints
 from skills.workcell import Workcell
 
 GRIP_FORCE_FLOOR = rm.GRIP_FORCE_RANGE[0]
+REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
 PAD_GUARD = GuardSpec()  # every AIRSKIN pad: free-space moves stop on any touch
 
@@ -182,10 +184,12 @@ class ApproachPregrasp(_GraspBehaviour):
     def steps(self) -> Steps:
         assert self.robot is not None
         grasp: GraspPlan = self.bb.plan
-        self.robot.set_gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         model = collision_model(
             self.workcell, [*self.others(), grasp.target], self.params.hypothesis_margin_m
         )
+        if model.first_collision(self.robot.commanded_q, self.snap.gripper_width + 0.005) is not None:
+            yield from self.back_off(model)
+        self.robot.set_gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         start = self.robot.commanded_q
         # The fingers may still be opening: check the path at the wider of the two widths.
         width = max(grasp.opening, self.snap.gripper_width)
@@ -206,6 +210,17 @@ class ApproachPregrasp(_GraspBehaviour):
             raise StepFailedError(f"touched on the way: {motion.reason}")
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         self.feedback_message = "above the object"
+
+    def back_off(self, model) -> Steps:
+        """Straight up until the arm is clear of every hypothesis (it may end a sweep among them)."""
+        assert self.robot is not None
+        bare = collision_model(self.workcell, [], 0.0)
+        for _ in range(8):
+            up = np.array([0.0, 0.0, 0.05])
+            yield from self.move_line(bare, up, 0.15, self.guard(PAD_GUARD), None, "back off")
+            if model.first_collision(self.robot.commanded_q, self.snap.gripper_width + 0.005) is None:
+                return
+        raise StepFailedError("could not back off clear of the hypotheses")
 
 
 class DescendToGrasp(_GraspBehaviour):
@@ -230,6 +245,7 @@ class DescendToGrasp(_GraspBehaviour):
             return
         axis = grasp.closing_axis
         center = np.array(target.center_xy, dtype=float)
+        start_xy = center.copy()
         rest = yield from self.rest_forces()
         wrist_rest = self.snap.wrench[:3].copy()
         corrections = 0
@@ -260,8 +276,19 @@ class DescendToGrasp(_GraspBehaviour):
                     model, np.array([0.0, 0.0, 0.02]), 0.05, None, grasp.opening, "back off"
                 )
             self.log.note(snap.time, "descent correction", why=why, shift_m=round(side * shift, 4))
-            center = center + side * shift * axis[:2]
-            yield from self.move_line(model, side * shift * axis, 0.04, None, grasp.opening, "re-centre")
+            if np.linalg.norm(center + side * shift * axis[:2] - start_xy) > grasp.opening / 2:
+                yield from self.move_line(
+                    model, np.array([0.0, 0.0, 0.03]), 0.05, None, grasp.opening, "back off"
+                )
+                raise StepFailedError(f"the object is not where it was estimated ({why} {corrections} times)")
+            # The shift lifts the touching finger off; the other one moves in, so it is guarded.
+            shift_rest = finger_forces(self.snap.taxels)
+            shift_guard = _one_finger_guard(shift_rest, 1 if side > 0 else 0, params.touch_n)
+            motion = yield from self.move_line(
+                model, side * shift * axis, 0.04, shift_guard, grasp.opening, "re-centre"
+            )
+            moved_xy = tool_pose(self.robot.commanded_q, model.base_pose)[:2, 3]
+            center = np.array(moved_xy, dtype=float)
             rest = yield from self.rest_forces()
         moved = target.moved_to((float(center[0]), float(center[1])))
         if moved != target:
@@ -444,6 +471,7 @@ class LiftAndCheck(_GraspBehaviour):
             before.append(self.snap.wrench[:3].copy())
         c0 = contact_centroid(self.snap.taxels)
         yield from self.move_line(model, up, 0.06, None, self.snap.gripper_width + 0.01, "lift")
+        lifted = params.lift_check_m
         regulator = grip.regulator
         assert regulator is not None
         for attempt in range(params.max_regrip + 1):
@@ -465,7 +493,7 @@ class LiftAndCheck(_GraspBehaviour):
                 forces_n=[round(float(f), 2) for f in forces],
             )
             if weight < params.min_weight_n and float(forces.max()) < params.touch_n:
-                yield from self._set_down(model, grasp)
+                yield from self._set_down(model, grasp, lifted)
                 raise StepFailedError(
                     f"no weight on the wrist ({weight:.2f} N) and no touch: nothing came up"
                 )
@@ -490,12 +518,16 @@ class LiftAndCheck(_GraspBehaviour):
                 _, w = regulator.update(self.snap)
                 self.robot.set_gripper(w, GRIP_FORCE_FLOOR, 0.1)
             grip.width_cmd = regulator.width
+            # Lift a little more: only a lift shows whether the harder grip holds.
             c0 = contact_centroid(self.snap.taxels)
-        yield from self._set_down(model, grasp)
+            step = np.array([0.0, 0.0, REGRIP_LIFT_M])
+            yield from self.move_line(model, step, 0.06, None, self.snap.gripper_width + 0.01, "lift")
+            lifted += REGRIP_LIFT_M
+        yield from self._set_down(model, grasp, lifted)
         raise StepFailedError("slipping after re-gripping: set down")
 
-    def _set_down(self, model, grasp: GraspPlan) -> Steps:
-        down = np.array([0.0, 0.0, -self.params.lift_check_m + 0.003])
+    def _set_down(self, model, grasp: GraspPlan, lifted: float) -> Steps:
+        down = np.array([0.0, 0.0, -lifted + 0.003])
         yield from self.move_line(model, down, 0.04, None, self.snap.gripper_width + 0.01, "set down")
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         up = np.array([0.0, 0.0, self.params.pregrasp_clearance_m])

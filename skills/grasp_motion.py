@@ -19,6 +19,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from robots.model import MAX_ACCELERATION, MAX_JERK
 from robots.robot import Guard, Robot
 from robots.snapshot import MotionState, Snapshot
 from skills.guards import GuardSpec, make_guard
@@ -122,11 +123,27 @@ class RobotProcedure(py_trees.behaviour.Behaviour):
                 raise StepFailedError(f"protective stop: {motion.reason}")
             return motion
 
-    def move_joints(self, path: np.ndarray, speed_scale: float = 1.0, guard: Guard | None = None) -> Steps:
-        """Follow a joint path from where the arm is commanded to be."""
+    def move_joints(
+        self,
+        path: np.ndarray,
+        speed_scale: float = 1.0,
+        guard: Guard | None = None,
+        smoothness: float = 1.0,
+    ) -> Steps:
+        """Follow a joint path from where the arm is commanded to be.
+
+        ``smoothness`` below 1 scales the acceleration and (squared) the jerk limits down
+        while keeping the speed: gentler on what the fingers carry.
+        """
         assert self.robot is not None
         path = np.vstack([self.robot.commanded_q, np.atleast_2d(path)])
-        return (yield from self.follow(time_path(path, speed_scale=speed_scale), guard))
+        trajectory = time_path(
+            path,
+            speed_scale=speed_scale,
+            max_acceleration=np.asarray(MAX_ACCELERATION) * smoothness,
+            max_jerk=np.asarray(MAX_JERK) * smoothness**2,
+        )
+        return (yield from self.follow(trajectory, guard))
 
     def move_line(
         self,

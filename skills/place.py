@@ -12,7 +12,6 @@ object is in the bin is the judge's to say.
 from __future__ import annotations
 
 import itertools
-import math
 
 import numpy as np
 from py_trees.common import Access
@@ -21,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from robots.kinematics import ik, tool_pose
 from skills.grasp import GRIP_FORCE_FLOOR, WRIST_TOUCH_N, Grip, _GraspBehaviour, vertical_load
 from skills.grasp_motion import StepFailedError, Steps
-from skills.grasp_plan import GraspParams, GraspPlan, collision_model, down_pose, reference_q
+from skills.grasp_plan import GraspParams, GraspPlan, collision_model, down_pose, reference_q, tool_yaw
 from skills.grasp_state import finger_forces
 from skills.guards import GuardSpec
 from skills.motion.planner import plan as plan_joints
@@ -46,6 +45,8 @@ class PlaceParams(BaseModel):
     """Places along the bin's longer side, used in turn."""
     slot_margin_m: float = Field(0.075, ge=0.0)
     carry_speed: float = Field(0.8, gt=0.0, le=1.0)
+    carry_smoothness: float = Field(0.7, gt=0.0, le=1.0)
+    """Acceleration (and, squared, jerk) limits of the carry as a fraction of the arm's."""
     lower_speed_m_s: float = Field(0.15, gt=0.0)
     lift_speed_m_s: float = Field(0.2, gt=0.0)
     open_extra_m: float = Field(0.03, ge=0.0)
@@ -117,11 +118,12 @@ class CarryToBin(_PlaceBehaviour):
             )
         index = int(self.bb.get("placed") or 0) if self.bb.exists("placed") else 0
         slot = bin_slot(self.workcell, index, self.place)
-        bin_long_x = self.workcell.bin_size[0] >= self.workcell.bin_size[1]
-        closing = math.pi / 2 if bin_long_x else 0.0  # fingers open across the bin's short side
+        # The tool keeps its yaw in the world all the way: a held object that turned with the base
+        # would spin between the pads, and a spinning contact is one the simulation squeezes hard.
+        closing = tool_yaw(self.robot.commanded_q)
         above = down_pose((slot[0], slot[1], z_carry), closing)
         q_ref = reference_q(slot)
-        q_ref[5] = self.robot.commanded_q[5]
+        q_ref[5] = self.robot.commanded_q[5] + (q_ref[0] - self.robot.commanded_q[0])
         branches = [q for q in ik(above, q_ref, base=model.base_pose) if model.is_valid(q, width)]
         if not branches:
             raise StepFailedError("no free arm pose above the bin")
@@ -136,7 +138,9 @@ class CarryToBin(_PlaceBehaviour):
         if not result.ok:
             raise StepFailedError(f"no path to the bin: {result.reason}")
         path = _raise_dips(result.path, z_carry - 0.02, model.base_pose)
-        motion = yield from self.move_joints(path[1:], self.place.carry_speed, self.guard(CARRY_GUARD))
+        motion = yield from self.move_joints(
+            path[1:], self.place.carry_speed, self.guard(CARRY_GUARD), self.place.carry_smoothness
+        )
         if motion.reason:
             raise StepFailedError(f"touched on the way: {motion.reason}")
         self.feedback_message = f"above bin slot {index}"

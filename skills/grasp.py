@@ -24,7 +24,7 @@ lift, verification and release) and a `GraspLog` (attempts and grasps held).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -32,10 +32,11 @@ import py_trees
 from py_trees.common import Access, Status
 
 from robots import model as rm
-from robots.kinematics import tool_pose
+from robots.kinematics import ik, tool_pose
 from robots.snapshot import Snapshot
-from skills.grasp_motion import RobotProcedure, StepFailedError, Steps
+from skills.grasp_motion import RobotProcedure, StepFailedError, Steps, timed_line
 from skills.grasp_plan import (
+    TIPS_BELOW_TCP,
     GraspParams,
     GraspPlan,
     GraspPlanError,
@@ -47,10 +48,12 @@ from skills.grasp_plan import (
 )
 from skills.grasp_state import GraspState, GripRegulator, StateRule, contact_centroid, finger_forces
 from skills.guards import GuardSpec
+from skills.motion.cartesian import straight_line
 from skills.motion.planner import plan as plan_joints
 from skills.workcell import Workcell
 
 GRIP_FORCE_FLOOR = rm.GRIP_FORCE_RANGE[0]
+HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was never felt
 REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
 PAD_GUARD = GuardSpec()  # every AIRSKIN pad: free-space moves stop on any touch
@@ -187,16 +190,29 @@ class ApproachPregrasp(_GraspBehaviour):
         model = collision_model(
             self.workcell, [*self.others(), grasp.target], self.params.hypothesis_margin_m
         )
-        if model.first_collision(self.robot.commanded_q, self.snap.gripper_width + 0.005) is not None:
-            yield from self.back_off(model)
-        self.robot.set_gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
-        start = self.robot.commanded_q
-        # The fingers may still be opening: check the path at the wider of the two widths.
+        # Open only where the open fingers are clear: back off first if they would not be.
         width = max(grasp.opening, self.snap.gripper_width)
+        if model.first_collision(self.robot.commanded_q, width) is not None:
+            yield from self.back_off(model, width)
+        self.robot.set_gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
+        width = max(grasp.opening, self.snap.gripper_width)
+        # Cross the table high: objects the robot has not found (or placed wrong) may stand
+        # anywhere up to the size class's height, and the fingers carry no skin.
+        z_safe = self.workcell.table_height + self.workcell.max_object_height + TIPS_BELOW_TCP + 0.03
+        here = tool_pose(self.robot.commanded_q, model.base_pose)
+        if here[2, 3] < z_safe - 0.01:
+            up = np.array([0.0, 0.0, z_safe - here[2, 3]])
+            line = straight_line(model, self.robot.commanded_q, up, step_m=0.01, gripper_width=width)
+            if line.ok:
+                yield from self.follow(timed_line(line.path, model, 0.25), self.guard(PAD_GUARD))
+        above = grasp.pregrasp.copy()
+        above[2, 3] = max(above[2, 3], z_safe)
+        goals = [q for q in ik(above, grasp.q_pregrasp, base=model.base_pose) if model.is_valid(q, width)]
+        goal = goals[0] if goals else grasp.q_pregrasp
         result = plan_joints(
             model,
-            start,
-            grasp.q_pregrasp,
+            self.robot.commanded_q,
+            goal,
             time_budget_s=self.params.planning_time_s,
             seed=0,
             gripper_width=width,
@@ -208,17 +224,30 @@ class ApproachPregrasp(_GraspBehaviour):
         )
         if motion.reason:
             raise StepFailedError(f"touched on the way: {motion.reason}")
+        if goals and above[2, 3] > grasp.pregrasp[2, 3] + 0.005:
+            wrist_rest = self.snap.wrench[:3].copy()
+            rest = finger_forces(self.snap.taxels)
+            motion = yield from self.move_line(
+                model,
+                grasp.pregrasp,
+                0.15,
+                _touch_guard(rest, self.params.touch_n, wrist_rest),
+                width,
+                "lower",
+            )
+            if motion.reason:
+                raise StepFailedError(f"touched above the object: {motion.reason}")
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         self.feedback_message = "above the object"
 
-    def back_off(self, model) -> Steps:
+    def back_off(self, model, width: float) -> Steps:
         """Straight up until the arm is clear of every hypothesis (it may end a sweep among them)."""
         assert self.robot is not None
         bare = collision_model(self.workcell, [], 0.0)
         for _ in range(8):
             up = np.array([0.0, 0.0, 0.05])
             yield from self.move_line(bare, up, 0.15, self.guard(PAD_GUARD), None, "back off")
-            if model.first_collision(self.robot.commanded_q, self.snap.gripper_width + 0.005) is None:
+            if model.first_collision(self.robot.commanded_q, width) is None:
                 return
         raise StepFailedError("could not back off clear of the hypotheses")
 
@@ -370,6 +399,7 @@ class CloseHaptic(_GraspBehaviour):
         rule = StateRule(params.touch_n, params.hold_force_n[0], params.excessive_force_n, params.slip_rows)
         near = grasp.width_across + 0.012
         recentres = 0
+        lowest = grasp.table_z + TIPS_BELOW_TCP + params.tip_clearance_m
         while True:
             yield
             snap = self.snap
@@ -399,11 +429,32 @@ class CloseHaptic(_GraspBehaviour):
                 )
                 continue
             if width < 0.004:
+                target = as_estimate(self.bb.target)
                 yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
+                z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
+                if not target.height_known and z - HEIGHT_STEP_M >= lowest:
+                    # The top was never felt: the object may be shorter. A step shorter than the
+                    # pads keeps the gripper body above any top the pads have not met.
+                    rest = yield from self.rest_forces()
+                    wrist_rest = self.snap.wrench[:3].copy()
+                    down = np.array([0.0, 0.0, -HEIGHT_STEP_M])
+                    guard = _touch_guard(rest, params.touch_n, wrist_rest)
+                    motion = yield from self.move_line(model, down, 0.05, guard, grasp.opening, "lower")
+                    if motion.reason.startswith("wrist"):
+                        raise StepFailedError(
+                            f"touched while lowering to look for the object: {motion.reason}"
+                        )
+                    # A pad that touched on the way down found the object's side: close from here.
+                    self.log.note(self.snap.time, "height search", tcp_z=round(z - HEIGHT_STEP_M, 3))
+                    recentres = 0
+                    continue
+                self.bb.target = target.searched_across(grasp.closing_yaw)
                 raise StepFailedError("closed on nothing")
             # The fingers are position-controlled and stiff: the force at a touch grows with how far
             # the command leads the fingers, so near the object it leads by half a millimetre only.
-            lead = params.close_lead_m if width < near else 8 * params.close_lead_m
+            # Slowly only where the object is expected to be met; through the rest, quickly.
+            expected = grasp.width_across - 0.02 < width < near
+            lead = params.close_lead_m if expected else 8 * params.close_lead_m
             self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
         regulator = GripRegulator(
             self.snap.gripper_width + 0.0002,
@@ -423,6 +474,9 @@ class CloseHaptic(_GraspBehaviour):
                     f"grip did not settle: {state.value}, forces {np.round(regulator.forces, 1)} N"
                 )
         snap = self.snap
+        z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
+        if abs(z - grasp.grasp_z) > 1e-3:
+            self.bb.plan = replace(grasp, grasp_z=z)
         self.bb.grip = Grip(
             regulator.width,
             rest,

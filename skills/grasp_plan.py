@@ -16,7 +16,7 @@ true objects.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -36,6 +36,7 @@ BODY_ABOVE_TCP = rm.FINGER_LENGTH - PAD_HALF_LENGTH
 TIPS_BELOW_TCP = PAD_HALF_LENGTH
 FINGER_THICKNESS = rm.FINGER_SIZE[1] + rm.FINGERTIP_PAD_SIZE[1]
 MAX_OPENING = 2 * rm.MAX_HALF_STROKE
+SEARCH_STEP_M = 0.08  # how far the next look for an object not found goes along its uncertain direction
 
 
 @runtime_checkable
@@ -67,6 +68,12 @@ class ObjectEstimate:
     """A plain `GraspTarget`: what the robot believes about one object.
 
     ``round`` marks a footprint that looks round (any closing direction will do).
+    ``uncertain_yaw`` is the direction in the table plane along which the position is
+    least known, and ``uncertainty_m`` how far off it may be along it: a round object
+    is then grasped closing along that direction, with the opening widened to match,
+    so that the closing itself finds the object (the first finger to touch re-centres).
+    ``height_known`` False: no top was felt, ``height`` is the size class's and the
+    haptic grasp looks for the object from there down.
     """
 
     name: str
@@ -76,11 +83,28 @@ class ObjectEstimate:
     height: float
     round: bool = False
     confidence: float = 1.0
+    uncertainty_m: float = 0.0
+    uncertain_yaw: float | None = None
+    height_known: bool = True
 
     def moved_to(self, center_xy: tuple[float, float]) -> ObjectEstimate:
-        return ObjectEstimate(
-            self.name, center_xy, self.size_xy, self.yaw, self.height, self.round, self.confidence
-        )
+        """The estimate at a position the fingers found: that position is known now."""
+        return replace(self, center_xy=center_xy, uncertainty_m=0.0)
+
+    searched: int = 0
+
+    def searched_across(self, closing_yaw: float) -> ObjectEstimate:
+        """After closing on nothing along closing_yaw: where to look next time.
+
+        An estimate uncertain along one direction is looked for along it, a step of the
+        open gripper's reach to either side in turn; otherwise the next closing is across.
+        """
+        if self.uncertain_yaw is not None and self.uncertainty_m >= 0.03 and self.searched < 2:
+            step = SEARCH_STEP_M * (1 if self.searched == 0 else -2)
+            axis = np.array([math.cos(self.uncertain_yaw), math.sin(self.uncertain_yaw)])
+            x, y = np.asarray(self.center_xy) + step * axis
+            return replace(self, center_xy=(float(x), float(y)), searched=self.searched + 1)
+        return replace(self, uncertain_yaw=closing_yaw + math.pi / 2, searched=self.searched + 1)
 
 
 def as_estimate(target: object, name: str = "object") -> ObjectEstimate:
@@ -265,7 +289,8 @@ def closing_candidates(target: ObjectEstimate, wrist_yaw: float) -> list[tuple[f
     sx, sy = target.size_xy
     if target.round:
         width = max(sx, sy)
-        yaws = [wrist_yaw + k * math.pi / 6 * s for k in range(4) for s in ((1,) if k == 0 else (1, -1))]
+        first = wrist_yaw if target.uncertain_yaw is None else target.uncertain_yaw
+        yaws = [first + k * math.pi / 6 * s for k in range(4) for s in ((1,) if k == 0 else (1, -1))]
         return [(y, width) for y in yaws]
     options = [(target.yaw, sx), (target.yaw + math.pi / 2, sy)]
     options.sort(key=lambda o: o[1])
@@ -321,7 +346,8 @@ def plan_grasp(
             reason = f"{width * 100:.1f} cm across is wider than the gripper opens"
             continue
         yaw = _nearest_half_turn(yaw, home_yaw)
-        opening = min(MAX_OPENING, width + 2 * params.opening_margin_m)
+        margin = max(params.opening_margin_m, target.uncertainty_m)
+        opening = min(MAX_OPENING, width + 2 * margin)
         cx, cy = target.center_xy
         grasp = down_pose((cx, cy, z), yaw)
         pre = down_pose((cx, cy, pre_z), yaw)

@@ -71,7 +71,8 @@ def bin_slot(workcell: Workcell, index: int, params: PlaceParams) -> tuple[float
 def carry_height(workcell: Workcell, plan: GraspPlan, others_tops: list[float], params: PlaceParams) -> float:
     """TCP height for the carry: the hanging object clears the bin and every other hypothesis."""
     z0 = workcell.table_height
-    tops = [z0 + workcell.bin_size[2], *others_tops]
+    # Objects the robot has not found may stand anywhere, as tall as the size class.
+    tops = [z0 + workcell.bin_size[2], z0 + workcell.max_object_height, *others_tops]
     return max(tops) + params.carry_clearance_m + plan.hang_below_tcp + params.slip_allowance_m
 
 

@@ -206,48 +206,85 @@ class HypothesesFromContacts(py_trees.behaviour.Behaviour):
     Reads: contacts. Writes: hypotheses.
     """
 
-    def __init__(self, name: str, contacts_key: str, hypotheses_key: str, radius: float = 0.035) -> None:
+    def __init__(
+        self, name: str, contacts_key: str, hypotheses_key: str, max_height: float, radius: float = 0.035
+    ) -> None:
         super().__init__(name)
         self.radius = radius
+        self.max_height = max_height
         self.bb = self.attach_blackboard_client(name)
         self.bb.register_key("contacts", Access.READ, remap_to=contacts_key)
         self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
 
     def update(self) -> Status:
-        contacts = self.bb.get("contacts") if self.bb.exists("contacts") else []
-        clusters: list[list[Any]] = []
-        for c in contacts or []:
-            p = np.asarray(c.point[:2])
-            for cluster in clusters:
-                if min(np.linalg.norm(p - np.asarray(o.point[:2])) for o in cluster) < 0.07:
-                    cluster.append(c)
-                    break
-            else:
-                clusters.append([c])
+        contacts = list(self.bb.get("contacts") if self.bb.exists("contacts") else [])
+        # Where each contact's object may stand: its leading surface pushed a radius ahead.
+        segments = [self._centres(c) for c in contacts]
+        clusters: list[list[int]] = []
+        for i, seg in enumerate(segments):
+            linked = [k for k, cl in enumerate(clusters) if min(_gap(seg, segments[j]) for j in cl) < 0.04]
+            merged = [i] + [j for k in linked for j in clusters[k]]
+            clusters = [cl for k, cl in enumerate(clusters) if k not in linked] + [merged]
         hypotheses = []
-        for i, cluster in enumerate(clusters):
-            sides = [c for c in cluster if c.source != "lower"]
-            tops = [c.point[2] for c in cluster if c.source == "lower"]
-            if sides:
-                centres = [np.asarray(c.point[:2]) + self.radius * np.asarray(c.direction[:2]) for c in sides]
-            else:
-                centres = [np.asarray(c.point[:2]) for c in cluster]
-            centre = np.mean(centres, axis=0)
-            height = max(tops) if tops else 0.2
+        for n, cluster in enumerate(clusters):
+            centre = _closest_point([segments[i] for i in cluster])
+            spread_yaw, spread = _spread(np.vstack([segments[i] for i in cluster]))
+            tops = [contacts[i].point[2] for i in cluster if contacts[i].source == "lower"]
+            height = max(tops) if tops else self.max_height
             hypotheses.append(
                 ObjectEstimate(
-                    f"object_{i}",
+                    f"object_{n}",
                     (float(centre[0]), float(centre[1])),
                     (2 * self.radius, 2 * self.radius),
                     0.0,
                     float(height),
                     round=True,
                     confidence=min(1.0, len(cluster) / 3),
+                    uncertainty_m=min(0.05, spread),
+                    uncertain_yaw=spread_yaw,
+                    height_known=bool(tops),
                 )
             )
         self.bb.hypotheses = hypotheses
-        self.feedback_message = f"{len(hypotheses)} hypotheses from {len(contacts or [])} contacts"
+        self.feedback_message = f"{len(hypotheses)} hypotheses from {len(contacts)} contacts"
         return Status.SUCCESS
+
+    def _centres(self, contact: Any) -> np.ndarray:
+        points = contact.candidate_points()[:, :2]
+        direction = np.asarray(contact.direction[:2], dtype=float)
+        norm = float(np.linalg.norm(direction))
+        if contact.source == "lower" or norm < 1e-6:
+            return points
+        return points + self.radius * direction / norm
+
+
+def _gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Least distance between two sampled point sets (m)."""
+    return float(np.min(np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)))
+
+
+def _spread(points: np.ndarray) -> tuple[float, float]:
+    """The direction (yaw) the points spread along most, and half their extent along it."""
+    centred = points - points.mean(axis=0)
+    if len(points) < 2 or float(np.abs(centred).max()) < 1e-6:
+        return 0.0, 0.0
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    axis = vt[0]
+    along = centred @ axis
+    return math.atan2(axis[1], axis[0]), float(along.max() - along.min()) / 2
+
+
+def _closest_point(sets: list[np.ndarray]) -> np.ndarray:
+    """The point nearest all the sets at once (least sum of squared distances), on a 5 mm grid."""
+    every = np.vstack(sets)
+    lo, hi = every.min(axis=0) - 0.02, every.max(axis=0) + 0.02
+    xs = np.arange(lo[0], hi[0] + 1e-9, 0.005)
+    ys = np.arange(lo[1], hi[1] + 1e-9, 0.005)
+    grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    cost = np.zeros(len(grid))
+    for points in sets:
+        cost += np.min(np.linalg.norm(grid[:, None, :] - points[None, :, :], axis=2), axis=1) ** 2
+    return grid[int(np.argmin(cost))]
 
 
 def explore_subtree(
@@ -261,7 +298,9 @@ def explore_subtree(
         memory=True,
         children=[
             SimTimeout("Sweep Budget", sweep, duration_s=scenario.budget.robot_time_s * 0.4),
-            HypothesesFromContacts("Cluster Contacts (stand-in)", CONTACTS_KEY, hypotheses_key),
+            HypothesesFromContacts(
+                "Cluster Contacts (stand-in)", CONTACTS_KEY, hypotheses_key, workcell.max_object_height
+            ),
         ],
     )
 
@@ -286,7 +325,7 @@ def object_subtree(
 def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviour:
     grasp = skill_params(scenario, "grasp", GraspParams)
     place = skill_params(scenario, "place", PlaceParams)
-    per_object, attempts = object_subtree(workcell, grasp, place, attempts=3, budget_s=120.0)
+    per_object, attempts = object_subtree(workcell, grasp, place, attempts=4, budget_s=150.0)
     each = ForEachObject(
         "For Each Object",
         per_object,
@@ -323,6 +362,7 @@ def evaluate(
     broken = [o["name"] for o in objects if o["broken"]]
     extra = {
         "objects": objects,
+        "contacts": verdict.get("contacts", []),
         "objects_in_bin": binned,
         "object_estimates": [
             {"name": h.name, "center_xy": [round(v, 4) for v in h.center_xy], "height_m": round(h.height, 4)}

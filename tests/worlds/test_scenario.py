@@ -24,7 +24,7 @@ from worlds.scenario import (
 )
 from worlds.yaml_lines import load_yaml
 
-TASKS = ("explore_table", "skin_check")
+TASKS = ("clear_table", "explore_table", "skin_check")
 
 BASE = """\
 name: test
@@ -318,7 +318,7 @@ def test_unknown_task_lists_the_valid_ones(tmp_path: Path) -> None:
     load_scenario(path)  # without a registry any name goes
     err = error_of(path, tasks=TASKS)
     assert (err.field, err.line) == ("task", 2)
-    assert "clear_tabel" in err.message and "explore_table, skin_check" in err.message
+    assert "clear_tabel" in err.message and "clear_table, explore_table, skin_check" in err.message
 
 
 def test_unknown_task_in_a_variant(tmp_path: Path) -> None:

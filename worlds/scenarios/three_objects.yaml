@@ -4,7 +4,7 @@
 # of the skin_check scenarios (the format still takes it:
 #   - {shape: urdf, path: "pybullet_data:duck_vhacd.urdf", scale: 1.0}).
 name: three_objects
-task: skin_check            # later: clear_table
+task: clear_table
 seed: 7                     # episode k of a trial set uses seed + k
 robot:
   skin: {update_hz: 25, noise_std: 0.5, drift_per_min: 1.0}

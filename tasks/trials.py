@@ -223,6 +223,19 @@ def _run_parallel(
             slot.close()
 
 
+def _stop_on_sigterm():
+    """A SIGTERM (a scheduler's stop, a kill) ends the set like Ctrl-C: finished episodes are kept."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, interrupt)
+
+
 @dataclass
 class TrialSet:
     """What a finished (or interrupted) set holds: every record in episodes.jsonl, and the summary."""
@@ -299,6 +312,7 @@ def run_trials(
             if on_record is not None:
                 on_record(record)
 
+        previous_term = _stop_on_sigterm()
         try:
             if workers <= 0:
                 for job in jobs:
@@ -307,6 +321,9 @@ def run_trials(
                 _run_parallel(str(scenario_path), scenario.name, jobs, workers, emit, episode_wall_limit_s)
         except KeyboardInterrupt:
             interrupted = True
+        finally:
+            if previous_term is not None:
+                signal.signal(signal.SIGTERM, previous_term)
 
     records = read_records(episodes_path)
     wanted = {(v, base_seed + k) for v in chosen for k in range(episodes)}

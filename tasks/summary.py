@@ -9,6 +9,7 @@ Per variant:
 - grasp_success_rate: grasps verified as held / grasp attempts (tasks that grasp);
 - robot_time_per_object_s: median over episodes of robot time / objects binned (an
   episode that bins nothing counts as infinitely slow, so it moves the median up);
+  robot_time_per_binned_object_s pools them: all robot time / all objects binned;
 - failure_reasons: the node that failed, counted over objects given up on (tasks that
   report per-object failures) or over failed episodes;
 - node_failures: every failure of every node, summed (retries included).
@@ -91,6 +92,7 @@ def summarize_variant(records: list[dict[str, Any]]) -> dict[str, Any]:
         "grasps_held": held,
         "grasp_success_rate": held / attempts if attempts else None,
         "robot_time_per_object_s": _median(per_object_times),
+        "robot_time_per_binned_object_s": robot_time / binned if binned else None,
         "robot_time_s": round(robot_time, 3),
         "wall_time_s": round(wall_time, 3),
         "wall_time_per_episode_s": _median([float(r.get("wall_time_s", 0.0) or 0.0) for r in records]),
@@ -139,8 +141,8 @@ def markdown(summary: dict[str, Any]) -> str:
         lines += ["Interrupted: the figures cover the episodes that finished.", ""]
     lines += [
         "| variant | episodes | objects in bin | success rate [95 % CI] | grasp success | "
-        "robot time per object | fragile broken | toppled | wall time | x real time |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "robot time per object (median) | pooled | fragile broken | toppled | wall time | x real time |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, v in summary["variants"].items():
         fragile = f"{v['fragile_broken']}/{v['fragile_objects']}" if v["fragile_objects"] else "-"
@@ -148,7 +150,8 @@ def markdown(summary: dict[str, Any]) -> str:
         lines.append(
             f"| {name} | {v['episodes']} | {v['objects_in_bin']}/{v['objects']} | "
             f"{_pct(v['success_rate'])}{_ci(v['success_ci95'])} | {_pct(v['grasp_success_rate'])} | "
-            f"{_seconds(v['robot_time_per_object_s'])} | {fragile} | {v['toppled']} | "
+            f"{_seconds(v['robot_time_per_object_s'])} | {_seconds(v['robot_time_per_binned_object_s'])} | "
+            f"{fragile} | {v['toppled']} | "
             f"{_seconds(v['wall_time_s'])} | {rtf} |"
         )
     lines.append("")

@@ -1,34 +1,59 @@
-"""The Sweep Table behaviour: cane-like arcs that stop on touch and pass over what they feel.
+"""The Sweep Table behaviour: blind passes that stop on touch, hop past objects and fill shadows.
 
-Each arc: lower the arm into the sweep shape at the arc's start, rotate the
-base towards its end at a gentle speed, guarded by every pad. On a touch the
-controller stops the arm within one control period; the behaviour records
-where it was touched, backs off along the arc, lifts the arm, hops past the
-object, lowers again (guarded: an object under the arm is felt from above) and
-goes on. `update()` only polls; every motion is the robot controller's.
+A *pass* turns the base from one heading to another with the arm in one sweep
+shape (`skills.sweep_plan`), guarded by the pads. On a touch the controller
+stops the arm within one control period; the behaviour records the contact,
+backs off, rises to the shape's hover twin, hops past the object (its assumed
+depth plus the pad's own extent), lowers again (guarded: landing on something
+is felt from above, and the landing moves further on), sweeps back to feel the
+object's far side, and goes on. So every object a pass meets is felt from both
+sides.
+
+Whole-body mode sweeps the cane over the whole region first; what the cane could
+not feel (the shadows behind the objects that stopped it, see
+`skills.coverage`) is then swept with cane-tip passes, the largest unexplored
+stretch first, until nothing big enough to hide an object is left. The
+end-effector baseline (`mode: ee_only`) does the tip passes only.
+
+`update()` only polls; every motion is the robot controller's. The plan is a
+generator, so what happens next depends on what was felt.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Iterator
+from functools import lru_cache
 
 import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
 from robots import model as rm
+from robots.frames import pad_poses
 from robots.robot import Robot
 from robots.snapshot import MotionState
 from skills.contact import Contact, estimate_contact, pad_motion
+from skills.coverage import CoverageMap
 from skills.guards import GuardSpec, make_guard
 from skills.motion.timing import time_path
 from skills.move import REST_SPEED
-from skills.sweep_plan import Arc, SweepParams, arm_pose, lifted_pose, outer_radius, plan_arcs
+from skills.sweep_plan import (
+    ArmShape,
+    SweepParams,
+    clearance,
+    heading,
+    hover_shape,
+    pan_for,
+    plan_arcs,
+    tip_shapes,
+)
 from skills.workcell import Workcell
 
-PAD_GUARD = GuardSpec()
+MAX_STEPS = 600  # a safety net: no sweep needs this many motions
+STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straight up
+
+Step = tuple[str, np.ndarray, float, bool]  # (what, joint target, speed scale, guarded)
 
 
 def _base(robot: Robot) -> np.ndarray:
@@ -37,12 +62,58 @@ def _base(robot: Robot) -> np.ndarray:
     return T
 
 
+def _pad_points(q: np.ndarray) -> np.ndarray:
+    """Pad centres and axis ends (k, 3), base frame: what moves fastest in a motion."""
+    points = []
+    for pad, T in zip(rm.MODEL.pads, pad_poses(q), strict=True):
+        points.append(T[:3, 3])
+        if pad.shape.kind == "cylinder":
+            half = pad.shape.size[1] / 2 * T[:3, 2]
+            points += [T[:3, 3] + half, T[:3, 3] - half]
+    return np.array(points)
+
+
+def speed_scale(q_from: np.ndarray, q_to: np.ndarray, speed_m_s: float) -> float:
+    """The time_path speed scale that keeps every pad below speed_m_s on the joint segment."""
+    q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
+    dq = q_to - q_from
+    if not np.any(dq):
+        return 1.0
+    travel = 0.0
+    for s in np.linspace(0.0, 1.0, 6)[:-1]:
+        a = _pad_points(q_from + s * dq)
+        b = _pad_points(q_from + (s + 0.2) * dq)
+        travel = max(travel, float(np.max(np.linalg.norm(b - a, axis=1))) * 5.0)
+    travel += 0.06 * float(np.max(np.abs(dq)))  # the pads' own radius turning
+    limiting = float(np.max(np.abs(dq) / np.array(rm.MAX_VELOCITY)))
+    # At scale s the limiting joint cruises at s * its limit; the pads move in proportion.
+    return float(min(1.0, speed_m_s * limiting / max(travel, 1e-9)))
+
+
+@lru_cache(maxsize=64)
+def _hover(shape: ArmShape, height: float, min_radius: float) -> ArmShape:
+    return hover_shape(shape, height, min_radius)
+
+
+def _extent_along(pad: int, q: np.ndarray, direction: np.ndarray) -> float:
+    """How long the pad is along a direction of travel (m)."""
+    shape = rm.MODEL.pads[pad].shape
+    T = pad_poses(q)[pad]
+    d = direction / max(np.linalg.norm(direction), 1e-12)
+    if shape.kind == "cylinder":
+        radius, length = shape.size
+        c = abs(float(T[:3, 2] @ d))
+        return c * length + 2 * radius * math.sqrt(max(0.0, 1 - c * c)) + 2 * radius * c
+    return float(np.abs(T[:3, :3].T @ d) @ np.asarray(shape.size))
+
+
 class SweepTable(py_trees.behaviour.Behaviour):
-    """Sweep the region arc by arc and write every contact felt to `contacts_key`.
+    """Sweep the region and write every contact felt to `contacts_key`.
 
     Reads: the skin calibration at `calibration_key`.
-    Writes: `contacts_key` (list[Contact], appended as they come).
-    SUCCESS when every arc is done; FAILURE on a protective stop.
+    Writes: `contacts_key` (list[Contact], appended as they come) and, when given,
+    `coverage_key` (the CoverageMap, updated as the passes go).
+    SUCCESS when the plan is done; FAILURE on a protective stop.
     """
 
     def __init__(
@@ -53,6 +124,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         contacts_key: str = "/explore/contacts",
         calibration_key: str = "/skin/calibration",
         pads: tuple[int, ...] = tuple(range(11)),
+        coverage_key: str | None = None,
     ) -> None:
         super().__init__(name)
         self.workcell = workcell
@@ -61,13 +133,24 @@ class SweepTable(py_trees.behaviour.Behaviour):
         self.bb = self.attach_blackboard_client(name)
         self.bb.register_key("contacts", Access.WRITE, remap_to=contacts_key)
         self.bb.register_key("calibration", Access.READ, remap_to=calibration_key)
+        self._coverage_key = coverage_key
+        if coverage_key is not None:
+            self.bb.register_key("coverage", Access.WRITE, remap_to=coverage_key)
         self._robot: Robot | None = None
-        self._steps: Iterator[tuple[str, np.ndarray, float, bool]] | None = None
-        self._current: tuple[str, np.ndarray, float, bool] | None = None
+        self._steps: Iterator[Step] | None = None
+        self._current: Step | None = None
         self._motion_id = -1
-        self._touched: deque[Contact] = deque()
-        self._arc: Arc | None = None
+        self._touched: list[Contact] = []
+        self._shape: ArmShape | None = None  # the shape the arm is in (low or hovering)
+        self._low = False
         self._label = ""
+        self._n_steps = 0
+        self.coverage: CoverageMap | None = None
+        # The region's nearest point to the base axis, less the widest object's half-width.
+        xs, ys = workcell.region_x, workcell.region_y
+        inner = math.hypot(min(max(0.0, xs[0]), xs[1]), min(max(0.0, ys[0]), ys[1]))
+        self._hover_radius = max(0.3, inner - 0.1)
+        self._hover_height = workcell.max_object_height + self.params.hover_clearance_m
 
     def setup(self, **kwargs) -> None:
         self._robot = kwargs["robot"]
@@ -75,97 +158,219 @@ class SweepTable(py_trees.behaviour.Behaviour):
     def initialise(self) -> None:
         assert self._robot is not None, "setup(robot=...) first"
         self.bb.contacts = []
+        self.coverage = CoverageMap(self.workcell, self.params)
+        if self._coverage_key is not None:
+            self.bb.coverage = self.coverage
+        self._touched = []
+        self._shape, self._low, self._n_steps = None, False, 0
         self._steps = self._plan()
         self._start_next()
 
-    # Each step: (what, joint target, speed scale, guarded). A generator, so that what happens
-    # next depends on what was felt. One arc is swept from its start until a touch, then from
-    # its end back until a touch; the stretch between the two touches may hide more objects
-    # (a long arm is blocked by the first object it meets), so the arm lands in its middle and
-    # sweeps both ways, recursively, until every unfelt stretch is too short to hide one.
-    def _plan(self) -> Iterator[tuple[str, np.ndarray, float, bool]]:
+    # -- the plan --------------------------------------------------------------------------------
+    def _plan(self) -> Iterator[Step]:
         p = self.params
-        for k, arc in enumerate(plan_arcs(self.workcell, p)):
-            self._arc, self._label = arc, f"arc {k}"
-            start, end = self._shape(arc.pan_from), self._shape(arc.pan_to)
-            if k == 0:  # from wherever the arm is, through the arm straight up, never low over the table
-                yield "up", np.array([arc.pan_from, -math.pi / 2, 0.0, *start[3:]]), p.move_speed_scale, False
-            # The arc's ends lie outside the region for every pad, so landing there is safe.
-            yield from self._land(arc.pan_from)
-            first = yield from self._sweep_until_touch(arc.pan_to)
-            if first is not None:
-                yield from self._land(arc.pan_to)
-                last = yield from self._sweep_until_touch(first)
-                if last is not None:
-                    yield from self._explore_gap(first, last)
-            yield f"{self._label}: rise at the end", lifted_pose(end, p), p.move_speed_scale, False
+        passes = []
+        if p.mode == "whole_body":
+            passes = [(arc.shape, arc.pan_from, arc.pan_to) for arc in plan_arcs(self.workcell, p)]
+        for k, (shape, a, b) in enumerate(passes):
+            self._label = f"cane {k}"
+            yield from self._pass(shape, a, b)
+        tips = tip_shapes(p)
+        assert self.coverage is not None
+        for k in range(p.max_tip_passes):
+            plan = self.coverage.next_pass(tips, heading(float(self._robot_q()[0])))
+            if plan is None:
+                break
+            self.coverage.mark_tried(plan)
+            self._label = f"tip {k} ({plan.shape.a:.2f} m)"
+            for a, b in self.coverage.safe_intervals(
+                plan.shape,
+                plan.heading_from,
+                plan.heading_to,
+                self._occupied(p.mid_clearance_depth_m),
+                p.landing_clearance_m,
+                self.workcell.max_object_height,
+            ):
+                yield from self._pass(plan.shape, pan_for(a), pan_for(b))
+        if self._shape is not None:
+            self._label = "done"
+            yield from self._rise()
 
-    def _shape(self, pan: float) -> np.ndarray:
-        return arm_pose(pan, self._arc.elbow_z, self._arc.wrist_z, self.workcell.table_height)
+    def _pass(self, shape: ArmShape, a: float, b: float) -> Iterator[Step]:
+        """Sweep the stretch from pan a to pan b, hopping past every object met and feeling its far side.
 
-    def _land(self, pan: float):
-        """Lift (if low), move over `pan` and lower onto it, guarded: a touch means something is under."""
+        A stack of stretches still to sweep: (from, to, whether the arm is already low at from).
+        A touch at t leaves (t, to) unswept: the arm lands beyond the object and sweeps back to
+        feel its far side, then goes on to `to`; if the back sweep stops on something else
+        first, the stretch between is split at its middle and swept both ways. Where no landing
+        beyond is free, the arm lands at `to` and sweeps back instead.
+        """
+        min_stretch = math.radians(2.0)
+        # Start on free ground: back away from the stretch if known objects lie under the start.
+        direction = math.copysign(1.0, b - a)
+        landed = yield from self._land(shape, a, -direction, a - direction * math.radians(40.0))
+        if landed is None:
+            return
+        todo: list[tuple[float, float, bool]] = [(landed, b, True)]
+        while todo:
+            start, end, low = todo.pop()
+            d = math.copysign(1.0, end - start)
+            if (end - start) * d < min_stretch:
+                continue
+            if not low:
+                start = yield from self._land(shape, start, d, end)
+                if start is None:
+                    continue
+            touch = yield from self._sweep_until_touch(shape, end)
+            if touch is None:
+                continue
+            t, hop = touch
+            beyond = None
+            if (end - hop) * d > 0:
+                beyond = yield from self._land(shape, hop, d, end)
+            if beyond is None:  # no room beyond the object: feel its far side from the end
+                todo.append((end, t, False))
+                continue
+            back = yield from self._sweep_until_touch(shape, t)
+            if back is not None and (back[0] - t) * d > (hop - t) * d:
+                # Stopped on something else before the first object's far side: look between.
+                middle = 0.5 * (t + back[0])
+                todo += [(middle, t, False), (middle, back[0], False)]
+            todo.append((float(self._robot_q()[0]), end, True))  # on from here, the arm is low
+
+    def _land(self, shape: ArmShape, pan: float, direction: float, limit: float) -> Iterator[Step]:
+        """Hover over `pan` and lower into the shape, guarded; returns the pan landed at, or None.
+
+        Where the lowering lands on something, the landing moves on in `direction` far enough
+        to carry the touching pads past it, up to `limit`.
+        """
         p = self.params
-        low = self._shape(pan)
+        assert self.coverage is not None
+        step = math.radians(2.0)
+        occupied = self._occupied()
+        while (limit - pan) * direction > -1e-9:
+            if not self.coverage.landing_clear(
+                shape, pan, occupied, p.landing_clearance_m, self.workcell.max_object_height
+            ):
+                pan += direction * step  # felt objects would be under the arm here: further on
+                continue
+            if not (yield from self._hover_over(shape, pan)):
+                return None
+            low = shape.pose(pan)
+            here = self._robot_q()
+            yield f"{self._label}: lower", low, speed_scale(here, low, p.lower_speed_m_s), True
+            self._low = True
+            if not self._touched:
+                assert self.coverage is not None
+                self.coverage.mark_sweep(shape, pan, pan)
+                return pan
+            felt_now, self._touched = self._touched, []
+            occupied = self._occupied()
+            pan += direction * max(step, self._hop_angle(felt_now, self._robot_q()))
+        return None
+
+    def _hop_angle(self, contacts: list[Contact], q: np.ndarray) -> float:
+        """How far the base must turn to carry the touching pads past the objects they felt (rad)."""
+        hop = 0.0
+        for c in contacts:
+            r = max(math.hypot(c.point[0], c.point[1]), 0.2)
+            tangent = np.array([-c.point[1], c.point[0], 0.0]) / r
+            travel = self.params.object_hop_m + _extent_along(c.pad, q, tangent) + 0.02
+            hop = max(hop, travel / r)
+        return hop
+
+    def _hover_over(self, shape: ArmShape, pan: float) -> Iterator[Step]:
+        """Rise (if low) into the current shape's hover twin, then move over `pan` in the new shape's."""
+        p = self.params
         here = self._robot_q()
-        if here[1] > low[1] - p.lift_rad / 2:  # the arm is low: lift first
-            yield (
-                f"{self._label}: lift",
-                lifted_pose(self._shape(float(here[0])), p),
-                p.move_speed_scale,
-                False,
-            )
-        yield f"{self._label}: over", lifted_pose(low, p), p.move_speed_scale, False
-        yield f"{self._label}: lower", low, self._scale(low, p.lower_speed_m_s, joint=1), True
+        if self._shape is None:  # from wherever the arm is, through the arm straight up
+            up = np.array([pan, *STRAIGHT_UP, *here[3:]])
+            up[3] = self._hover_of(shape).pose(pan)[3]
+            yield "up", up, p.move_speed_scale, False
+        elif self._low:
+            yield from self._rise()
+        target = self._hover_of(shape).pose(pan)
+        here = self._robot_q()
+        moves = []
+        if (
+            self._shape is not None
+            and self._shape.kind != shape.kind
+            and not self._clear_between(here, target)
+        ):
+            moves.append(("up", np.array([here[0], *STRAIGHT_UP, *target[3:]])))
+        moves.append(("over", target))
+        self._shape = shape
+        for what, goal in moves:
+            # Guarded, though above everything the robot expects: a touch up here is a blip or
+            # something taller than told. Try again; a second touch in a row gives up the landing.
+            for attempt in range(3):
+                yield f"{self._label}: {what}", goal, p.move_speed_scale, True
+                if not self._touched:
+                    break
+                self._touched = []
+                if attempt == 2:
+                    return False
+        return True
 
-    def _sweep_until_touch(self, pan: float):
-        """Sweep towards `pan`; returns the base angle of the first touch (backed off from it), or None."""
+    def _rise(self) -> Iterator[Step]:
+        assert self._shape is not None
+        here = self._robot_q()
+        # Unguarded: rising only moves away from what the arm rests on or has just backed off from.
+        yield (
+            f"{self._label}: rise",
+            self._hover_of(self._shape).pose(float(here[0])),
+            self.params.move_speed_scale,
+            False,
+        )
+        self._low = False
+
+    def _sweep_until_touch(self, shape: ArmShape, pan: float) -> Iterator[Step]:
+        """Sweep towards `pan`; on a touch, back off and return (touch pan, hop pan); else None."""
         p = self.params
-        target = self._shape(pan)
-        yield f"{self._label}: sweep", target, self._scale(target, p.speed_m_s, joint=0), True
+        start = float(self._robot_q()[0])
+        target = shape.pose(pan)
+        yield f"{self._label}: sweep", target, speed_scale(self._robot_q(), target, p.speed_m_s), True
+        stop = float(self._robot_q()[0])
+        assert self.coverage is not None
+        self.coverage.mark_sweep(shape, start, stop)
         if not self._touched:
             return None
-        self._touched.clear()
-        touched_at = float(self._robot_q()[0])
-        direction = math.copysign(1.0, pan - touched_at)
-        back = self._shape(touched_at - direction * math.radians(p.backoff_deg))
-        yield f"{self._label}: back off", back, 0.1, False
-        return touched_at
+        felt, self._touched = self._touched, []
+        self.coverage.explain([c.point for c in felt])
+        direction = math.copysign(1.0, pan - start)
+        q_stop = self._robot_q()
+        # Hop past the object: its assumed depth plus the touching pad's own extent along the arc.
+        hop = self._hop_angle(felt, q_stop)
+        back = max(p.backoff_m / max(math.hypot(c.point[0], c.point[1]), 0.2) for c in felt)
+        retreat = shape.pose(stop - direction * back)
+        yield f"{self._label}: back off", retreat, speed_scale(q_stop, retreat, p.speed_m_s), False
+        return stop, stop + direction * hop
 
-    def _explore_gap(self, a: float, b: float):
-        """Feel the stretch between two touches at base angles a and b."""
-        p = self.params
-        if abs(b - a) < math.radians(p.min_gap_deg):
-            return
-        middle = 0.5 * (a + b)
-        yield from self._land(middle)
-        if self._touched:  # landed on an object's top: split around it
-            self._touched.clear()
-            half = math.radians(p.min_gap_deg) / 2
-            yield from self._explore_gap(a, middle - math.copysign(half, b - a))
-            yield from self._explore_gap(middle + math.copysign(half, b - a), b)
-            return
-        towards_a = yield from self._sweep_until_touch(a)
-        if towards_a is not None and abs(towards_a - a) >= math.radians(p.min_gap_deg):
-            yield from self._explore_gap(a, towards_a)
-            yield from self._land(middle)  # back to where the arm was low and free
-        towards_b = yield from self._sweep_until_touch(b)
-        if towards_b is not None:
-            yield from self._explore_gap(towards_b, b)
+    # -- helpers ---------------------------------------------------------------------------------
+    def _hover_of(self, shape: ArmShape) -> ArmShape:
+        return _hover(shape, self._hover_height, self._hover_radius)
+
+    def _clear_between(self, a: np.ndarray, b: np.ndarray) -> bool:
+        return all(
+            clearance(a + s * (b - a), self._hover_radius)
+            >= self._hover_height - self.params.hover_clearance_m
+            for s in np.linspace(0.0, 1.0, 9)
+        )
+
+    def _occupied(self, depth: float | None = None) -> np.ndarray:
+        """Where felt objects may stand (a touch at hover height is a blip or too tall to matter)."""
+        depth = self.params.object_hop_m if depth is None else depth
+        parts = [c.occupied(depth) for c in self.bb.contacts if c.source != "transit"]
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
 
     def _robot_q(self) -> np.ndarray:
         assert self._robot is not None
         return self._robot.commanded_q
 
-    @staticmethod
-    def _scale(q: np.ndarray, speed_m_s: float, joint: int) -> float:
-        """The speed scale that moves the farthest pad at speed_m_s when `joint` turns."""
-        omega = speed_m_s / outer_radius(q)
-        return min(1.0, omega / rm.MAX_VELOCITY[joint])
-
     def _start_next(self) -> bool:
         assert self._robot is not None and self._steps is not None
-        self._current = next(self._steps, None)
+        self._n_steps += 1
+        self._current = next(self._steps, None) if self._n_steps <= MAX_STEPS else None
         if self._current is None:
             return False
         what, target, scale, guarded = self._current
@@ -173,7 +378,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         path = np.vstack([robot.commanded_q, target])
         calibration = self.bb.calibration
         guard = make_guard(self.guard_spec, calibration, robot.sense()) if guarded else None
-        self._motion_id = robot.execute(time_path(path, speed_scale=scale), guard)
+        self._motion_id = robot.execute(time_path(path, speed_scale=max(scale, 1e-3)), guard)
         self.feedback_message = what
         return True
 
@@ -199,17 +404,17 @@ class SweepTable(py_trees.behaviour.Behaviour):
         calibration = self.bb.calibration
         pads = calibration.touched(snap.pad_pressure)
         what = self._current[0].split(": ")[-1]
+        source = {"lower": "lower", "sweep": "sweep"}.get(what, "transit")
         q_stop = self._robot.commanded_q
         # The direction the pads were moving: towards the step's target from where it started.
         qd = np.asarray(self._current[1]) - q_stop
-        if not np.any(qd):
-            qd = np.zeros(6)
         base = _base(self._robot)
         contacts = list(self.bb.contacts)
+        shape = self._shape.name if self._shape is not None else ""
         for pad in pads if len(pads) else self._pads_from_reason(snap.motion.reason):
             motion = pad_motion(int(pad), q_stop, qd, base)
             contact = estimate_contact(
-                int(pad), snap.motion.stop_time or snap.time, q_stop, motion, base, what
+                int(pad), snap.motion.stop_time or snap.time, q_stop, motion, base, source, shape, qd
             )
             contacts.append(contact)
             self._touched.append(contact)

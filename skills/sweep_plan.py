@@ -1,13 +1,22 @@
-"""Sweep planning: the arm configurations and arcs of a cane-like table sweep.
+"""Sweep planning: the arm shapes of a blind table sweep, their footprints and the first arc.
 
-A sweep rotates the base with the arm stretched low over the table, so the
-pads of the forearm and upper arm meet standing objects side-on. An arc is a
-base rotation at one arm shape: the elbow down near the table, the upper arm
-sloping down to it from the shoulder (its pads meet objects 0.3-0.6 m from the
-base), the forearm reaching out level (0.6-1.2 m), the tool pointing up out of
-the way. The sweep speed is set from the pad's
-outermost point: the STACK_NOTES measurement puts the largest gentle contact
-speed at 0.10 m/s for 25 Hz pad sampling.
+A sweep rotates the base with part of the arm held low over the table, so that
+pads meet standing objects side-on. Two shape families:
+
+- the **cane**: elbow down near the table, the upper arm sloping down to it from
+  the shoulder (its pads meet objects 0.3-0.6 m from the base), the forearm
+  reaching out level (0.6-1.2 m), the tool pointing up out of the way. One arc
+  covers every reach at once, but the whole arm stops at the first object it
+  meets, so an object behind another along the arm can stay unfelt (shadowed).
+- the **cane tip**: elbow up, the forearm dropping steeply to a wrist held low,
+  the tool pointing up. Only the wrist pads (8, 9) and the end of the forearm are
+  low, a band about 0.3 m deep around the wrist's reach: inner objects pass under
+  the raised arm, so a tip arc at a chosen reach looks behind them.
+
+Every shape has a hover twin that clears the tallest object the robot is told to
+expect, for hops and transits. The sweep speed is set from the outermost pad:
+STACK_NOTES measured 0.10 m/s as the largest gentle contact speed with 25 Hz pads.
+Heights here are above the table; the robot's base stands at table height.
 """
 
 from __future__ import annotations
@@ -15,45 +24,51 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import least_squares
 
+from robots import model as rm
 from robots.frames import link_poses, pad_poses
 from skills.workcell import Workcell
 
 WRIST_2 = -math.pi / 2
+SHOULDER_Z = rm.DH_D[0]
 
 
 class SweepParams(BaseModel):
-    """Sweep settings (scenario: `skills: {sweep: {...}}`)."""
+    """Sweep settings (scenario: `skills: {sweep: {...}}`).
+
+    `mode`: "whole_body" sweeps the cane first and then cane tips where the cane was
+    blocked; "ee_only" is the end-effector baseline: only the wrist and gripper sweep
+    (tip arcs over the whole region, no cane).
+    """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    mode: Literal["whole_body", "ee_only"] = "whole_body"
     speed_m_s: float = Field(0.10, gt=0.0, le=0.5)  # at the pad's outermost point
-    # (elbow height, wrist height) above the table per arc; arcs alternate direction.
-    arcs: tuple[tuple[float, float], ...] = ((0.09, 0.085),)
+    # (elbow height, wrist height) above the table per cane arc; arcs alternate direction.
+    arcs: tuple[tuple[float, float], ...] = ((0.105, 0.095),)
+    tip_reaches: tuple[float, ...] = (0.62, 0.74, 0.86, 0.98, 1.10)  # wrist radius of the tip shapes (m)
+    tip_wrist_z: float = Field(0.085, gt=0.05)  # wrist joint height of the tip shapes (m)
+    min_object_height: float = Field(0.10, gt=0.0)  # the size class: shortest object to meet (m)
+    object_min_half_width: float = Field(0.02, ge=0.0)  # an object this narrow is still felt (m)
+    object_hop_m: float = Field(0.08, gt=0.0)  # assumed object depth when hopping past a touch (m)
+    mid_clearance_depth_m: float = Field(0.04, ge=0.0)  # tip forearms keep off felt objects this deep
+    landing_clearance_m: float = Field(0.02, ge=0.0)  # keep landing pads this far from felt objects (m)
+    hover_clearance_m: float = Field(0.03, ge=0.0)  # hover poses clear the tallest object by this
     lower_speed_m_s: float = Field(0.15, gt=0.0, le=0.5)  # lowering onto something only presses it down
-    lift_rad: float = Field(0.62, gt=0.0)  # shoulder raise that lifts the arm over objects
-    backoff_deg: float = Field(3.0, ge=0.0)
-    min_gap_deg: float = Field(10.0, gt=0.0)  # an unfelt stretch narrower than this hides no object
-    margin_deg: float = Field(4.0, ge=0.0)  # the arcs start and end this far outside the region
-    move_speed_scale: float = Field(0.6, gt=0.0, le=1.0)  # for the unguarded repositioning moves
-
-
-@dataclass(frozen=True)
-class Arc:
-    """One base rotation from `pan_from` to `pan_to` at an arm shape (elbow, wrist heights, world z)."""
-
-    elbow_z: float
-    wrist_z: float
-    pan_from: float
-    pan_to: float
-
-    @property
-    def direction(self) -> float:
-        return math.copysign(1.0, self.pan_to - self.pan_from)
+    backoff_m: float = Field(0.03, ge=0.0)  # back-off along the arc at the touching pad
+    hop_retry_deg: float = Field(5.0, gt=0.0)  # further along after landing on something
+    margin_deg: float = Field(4.0, ge=0.0)  # the cane arcs start and end this far outside the region
+    move_speed_scale: float = Field(0.6, gt=0.0, le=1.0)  # for the repositioning moves at hover height
+    cell_m: float = Field(0.01, gt=0.0)  # coverage grid resolution (m)
+    min_unexplored_cells: int = Field(6, ge=1)  # a smaller unexplored patch cannot hide an object
+    explained_m: float = Field(0.05, ge=0.0)  # cells this close to a felt point belong to its object
+    max_tip_passes: int = Field(12, ge=0)
 
 
 def heading(pan: float) -> float:
@@ -65,9 +80,14 @@ def pan_for(heading_rad: float) -> float:
     return heading_rad + math.pi
 
 
+def _solve(residual, guess: tuple[float, float, float]) -> tuple[np.ndarray, float]:
+    sol = least_squares(residual, guess, xtol=1e-12, ftol=1e-12)
+    return sol.x, float(sol.cost)
+
+
 @lru_cache(maxsize=256)
 def _shape(elbow_z: float, wrist_z: float, base_z: float) -> tuple[float, float, float]:
-    """Shoulder, elbow, wrist-1 angles of the cane shape: elbow down at elbow_z, wrist at wrist_z, tool up."""
+    """Shoulder, elbow, wrist-1 angles of the cane shape: elbow at elbow_z, wrist at wrist_z, tool up."""
 
     def residual(x: np.ndarray) -> list[float]:
         q = np.array([math.pi, x[0], x[1], x[2], WRIST_2, 0.0])
@@ -78,30 +98,199 @@ def _shape(elbow_z: float, wrist_z: float, base_z: float) -> tuple[float, float,
             links["flange"][2, 2] - 1.0,  # the tool's axis points up
         ]
 
-    sol = least_squares(residual, (0.15, -0.15, 1.57), xtol=1e-12, ftol=1e-12)
-    if sol.cost > 1e-10 or sol.x[1] > 0:
-        raise ValueError(
-            f"no elbow-down arm shape has the elbow at z={elbow_z} m and the wrist at z={wrist_z} m"
-        )
-    return tuple(float(v) for v in sol.x)
+    # The planar guess (shoulder, elbow, wrist-1 in one vertical plane) is nearly exact.
+    drop_upper = (SHOULDER_Z + base_z - elbow_z) / -rm.DH_A[1]
+    drop_fore = (elbow_z - wrist_z) / -rm.DH_A[2]
+    if abs(drop_upper) >= 1 or abs(drop_fore) >= 1:
+        raise ValueError(f"the arm cannot put the elbow at z={elbow_z} m and the wrist at z={wrist_z} m")
+    shoulder = math.asin(drop_upper)
+    elbow = math.asin(drop_fore) - shoulder
+    x, cost = _solve(residual, (shoulder, elbow, math.pi / 2 - shoulder - elbow))
+    if cost > 1e-10:
+        raise ValueError(f"no cane shape has the elbow at z={elbow_z} m and the wrist at z={wrist_z} m")
+    return tuple(float(v) for v in x)
+
+
+@lru_cache(maxsize=256)
+def _tip(reach: float, wrist_z: float) -> tuple[float, float, float]:
+    """Shoulder, elbow, wrist-1 angles of the cane tip: elbow up, wrist joint at (reach, wrist_z), tool up."""
+
+    def residual(x: np.ndarray) -> list[float]:
+        q = np.array([math.pi, x[0], x[1], x[2], WRIST_2, 0.0])
+        links = link_poses(q)
+        return [
+            links["wrist_1_link"][0, 3] - reach,
+            links["wrist_1_link"][2, 3] - wrist_z,
+            links["flange"][2, 2] - 1.0,
+        ]
+
+    # Start from an elbow-up guess that varies smoothly with the reach (found by continuation).
+    s = min(max((reach - 0.5) / 0.6, 0.0), 1.0)
+    guess = (-0.87 + 0.6 * s, 2.26 - 1.52 * s, 0.18 + 0.92 * s)
+    x, cost = _solve(residual, guess)
+    elbow = link_poses(np.array([math.pi, *x, WRIST_2, 0.0]))["forearm_link"][:3, 3]
+    line = SHOULDER_Z + (wrist_z - SHOULDER_Z) * elbow[0] / reach  # shoulder-to-wrist line under the elbow
+    if cost > 1e-10 or elbow[2] < line + 0.02:
+        raise ValueError(f"no elbow-up tip shape has the wrist at reach {reach} m, height {wrist_z} m")
+    return tuple(float(v) for v in x)
+
+
+@dataclass(frozen=True)
+class ArmShape:
+    """A sweep shape, posed at any base angle by `pose(pan)`.
+
+    kind "cane": `a` is the elbow height, `b` the wrist height (above the table);
+    kind "tip": `a` is the wrist joint's reach from the base axis, `b` its height.
+    """
+
+    kind: Literal["cane", "tip"]
+    a: float
+    b: float
+
+    @property
+    def name(self) -> str:
+        return f"cane {self.a:.2f}/{self.b:.2f}" if self.kind == "cane" else f"tip {self.a:.2f}"
+
+    def joints(self) -> tuple[float, float, float]:
+        if self.kind == "cane":
+            return _shape(round(self.a, 6), round(self.b, 6), 0.0)
+        return _tip(round(self.a, 6), round(self.b, 6))
+
+    def pose(self, pan: float) -> np.ndarray:
+        shoulder, elbow, wrist = self.joints()
+        return np.array([pan, shoulder, elbow, wrist, WRIST_2, 0.0])
 
 
 def arm_pose(pan: float, elbow_z: float, wrist_z: float, base_z: float = 0.0) -> np.ndarray:
-    """The joint configuration of the sweep shape at base angle `pan` (heights in world z)."""
+    """The joint configuration of the cane shape at base angle `pan` (heights in world z)."""
     shoulder, elbow, wrist = _shape(round(elbow_z, 6), round(wrist_z, 6), round(base_z, 6))
     return np.array([pan, shoulder, elbow, wrist, WRIST_2, 0.0])
-
-
-def lifted_pose(q: np.ndarray, params: SweepParams) -> np.ndarray:
-    """The sweep shape raised by the shoulder so that every pad clears standing objects."""
-    lifted = np.array(q, dtype=float)
-    lifted[1] -= params.lift_rad
-    return lifted
 
 
 def outer_radius(q: np.ndarray) -> float:
     """Distance from the base axis of the farthest pad centre: it moves fastest in a base rotation."""
     return max(math.hypot(T[0, 3], T[1, 3]) for T in pad_poses(q)[:10]) + 0.06
+
+
+def _pad_samples(
+    q: np.ndarray, step: float = 0.01, inset: bool = False
+) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
+    """Points along every pad (base frame): (pad, centre points (n, 3), bottom heights (n,), half-width).
+
+    A disc of the half-width around each point covers the pad's top view, and a little more
+    at its flat ends; `inset` pulls the end points in so that the discs stay inside it.
+    """
+    out = []
+    for pad, T in zip(rm.MODEL.pads, pad_poses(q), strict=True):
+        shape = pad.shape
+        if shape.kind == "cylinder":
+            radius, length = shape.size
+            axis = T[:3, 2]
+            end = length / 2
+            if inset:
+                end -= min(radius, length / 2) * math.sqrt(max(0.0, 1.0 - axis[2] ** 2))
+            n = max(2, math.ceil(2 * end / step) + 1)
+            points = T[:3, 3] + np.outer(np.linspace(-end, end, n), axis)
+            bottom = points[:, 2] - radius * math.sqrt(max(0.0, 1.0 - axis[2] ** 2))
+            out.append((pad.index, points, bottom, radius))
+        else:
+            half = np.asarray(shape.size) / 2
+            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+            world = corners @ T[:3, :3].T + T[:3, 3]
+            grid = np.array([[u, v, 0.0] for u in (-1, 0, 1) for v in (-1, 0, 1)]) * half
+            points = grid @ T[:3, :3].T + T[:3, 3]
+            bottom = np.full(len(points), world[:, 2].min())
+            out.append((pad.index, points, bottom, float(np.max(half[:2]) / 2)))
+    return out
+
+
+def clearance(q: np.ndarray, min_radius: float) -> float:
+    """The lowest pad bottom above the table over everything at least min_radius from the base axis."""
+    lowest = math.inf
+    for _, points, bottom, radius in _pad_samples(q):
+        reach = np.hypot(points[:, 0], points[:, 1]) + radius
+        far = reach >= min_radius
+        if far.any():
+            lowest = min(lowest, float(bottom[far].min()))
+    return lowest
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """Where a shape at heading 0 would meet an object of the size class: discs on the table.
+
+    A disc k at polar (rho[k], phi[k]) with radius width[k] (the pad's half-width grown by the
+    narrowest object's half-width): an object whose centre lies in a disc is touched.
+    """
+
+    rho: np.ndarray
+    phi: np.ndarray
+    width: np.ndarray
+    pads: np.ndarray
+
+
+@lru_cache(maxsize=64)
+def footprint(
+    shape: ArmShape,
+    min_object_height: float,
+    grow: float,
+    pads: tuple[int, ...],
+    inset: bool = True,
+    above: float | None = None,
+) -> Footprint:
+    """The low discs of `shape` (pads in `pads` whose bottom is below the shortest object's top).
+
+    `inset` keeps the discs inside the pads' top view (what a pass surely covered); without
+    it they reach a little past the pads' flat ends (what a pass may touch). `above` keeps
+    only the discs whose bottom is at least that high (a tip's raised forearm).
+    """
+    q = shape.pose(math.pi)
+    rho, phi, width, which = [], [], [], []
+    for pad, points, bottom, radius in _pad_samples(q, inset=inset):
+        if pad not in pads:
+            continue
+        low = (bottom < min_object_height - 0.01) & (bottom > -0.005)
+        if above is not None:
+            low &= bottom >= above - 0.01
+        for p in points[low]:
+            rho.append(math.hypot(p[0], p[1]))
+            phi.append(math.atan2(p[1], p[0]))
+            width.append(radius + grow)
+            which.append(pad)
+    return Footprint(np.array(rho), np.array(phi), np.array(width), np.array(which, dtype=int))
+
+
+def hover_shape(shape: ArmShape, height: float, min_radius: float) -> ArmShape:
+    """The shape's twin whose every pad beyond min_radius clears `height` above the table.
+
+    A cane is raised with its forearm kept level; a tip keeps its reach and lifts the
+    wrist, pulling the wrist in where the stretched arm cannot lift the upper arm enough.
+    """
+    reaches = [shape.a] if shape.kind == "cane" else [shape.a - 0.05 * k for k in range(6)]
+    for reach in reaches:
+
+        def raised(z: float, reach: float = reach) -> ArmShape:
+            if shape.kind == "cane":
+                return ArmShape("cane", z, max(shape.b, z - (shape.a - shape.b)))
+            return ArmShape("tip", reach, z)
+
+        def clear(z: float, raised=raised) -> float | None:
+            try:
+                return clearance(raised(z).pose(math.pi), min_radius)
+            except ValueError:
+                return None  # out of reach: raised too far
+
+        lo, hi = (shape.a, 0.7) if shape.kind == "cane" else (shape.b, 0.7)
+        while clear(hi) is None and hi > lo + 0.01:
+            hi -= 0.02
+        if (clear(hi) or -1.0) < height:
+            continue
+        for _ in range(30):  # bisection on how high the shape is raised
+            mid = 0.5 * (lo + hi)
+            c = clear(mid)
+            lo, hi = (lo, mid) if c is not None and c >= height else (mid, hi)
+        return raised(hi)
+    raise ValueError(f"{shape.name}: no hover shape clears {height:.2f} m beyond {min_radius:.2f} m")
 
 
 def pad_headings(q: np.ndarray, min_radius: float = 0.25) -> list[float]:
@@ -119,17 +308,39 @@ def pad_headings(q: np.ndarray, min_radius: float = 0.25) -> list[float]:
     return offsets
 
 
-def plan_arcs(workcell: Workcell, params: SweepParams) -> list[Arc]:
-    """Arcs whose every pad starts and ends outside the region, alternating direction."""
+@dataclass(frozen=True)
+class Arc:
+    """One base rotation from `pan_from` to `pan_to` at one arm shape."""
+
+    shape: ArmShape
+    pan_from: float
+    pan_to: float
+
+    @property
+    def direction(self) -> float:
+        return math.copysign(1.0, self.pan_to - self.pan_from)
+
+
+def region_headings(workcell: Workcell) -> tuple[float, float]:
     xs, ys = workcell.region_x, workcell.region_y
     headings = [math.atan2(y, x) for x in xs for y in ys]
+    return min(headings), max(headings)
+
+
+def plan_arcs(workcell: Workcell, params: SweepParams) -> list[Arc]:
+    """The cane arcs: every pad starts and ends outside the region, alternating direction."""
+    lo_h, hi_h = region_headings(workcell)
     margin = math.radians(params.margin_deg)
     arcs = []
-    z0 = workcell.table_height
     for k, (elbow, wrist) in enumerate(params.arcs):
-        offsets = pad_headings(arm_pose(math.pi, z0 + elbow, z0 + wrist, z0))
-        lo = min(headings) - max(offsets) - margin
-        hi = max(headings) - min(offsets) + margin
+        shape = ArmShape("cane", elbow, wrist)
+        offsets = pad_headings(shape.pose(math.pi))
+        lo = lo_h - max(offsets) - margin
+        hi = hi_h - min(offsets) + margin
         a, b = (lo, hi) if k % 2 == 0 else (hi, lo)
-        arcs.append(Arc(z0 + elbow, z0 + wrist, pan_for(a), pan_for(b)))
+        arcs.append(Arc(shape, pan_for(a), pan_for(b)))
     return arcs
+
+
+def tip_shapes(params: SweepParams) -> list[ArmShape]:
+    return [ArmShape("tip", r, params.tip_wrist_z) for r in params.tip_reaches]

@@ -88,14 +88,17 @@ class Judge:
         """Each contact with the object it was on, for the report.
 
         A contact is a dict with a "point" and optionally a "segment" (the line along a pad
-        where the touch may have been): the distance is the least along the segment.
+        where the touch may have been) or "candidates" (every point where it may have been):
+        the distance is the least over them.
         """
         labelled = []
         for contact in contacts:
-            ends = np.asarray(contact.get("segment", [contact["point"]] * 2), dtype=float)
-            candidates = [
-                self.nearest_object(ends[0] + t * (ends[1] - ends[0])) for t in np.linspace(0, 1, 21)
-            ]
+            if contact.get("candidates"):
+                points = np.asarray(contact["candidates"], dtype=float)
+            else:
+                ends = np.asarray(contact.get("segment", [contact["point"]] * 2), dtype=float)
+                points = ends[0] + np.linspace(0, 1, 21)[:, None] * (ends[1] - ends[0])
+            candidates = [self.nearest_object(p) for p in points]
             name, distance = min(candidates, key=lambda c: c[1])
             on = name if distance <= match_m else None
             labelled.append({**contact, "object": on, "distance_m": round(distance, 4)})

@@ -7,6 +7,9 @@ description: >-
   Sweep the table with the arm's pads, cluster the contacts into object
   hypotheses and report each one's position and extent.
 world:
+  # Every footprint stays on the 1.2 x 0.9 m table (the widest object's half-diagonal
+  # is 5.7 cm): an object overhanging the edge falls at the lightest touch.
+  region: {x: [0.45, 0.98], y: [-0.38, 0.38]}
   min_spacing: 0.18
   objects:
     - name: can

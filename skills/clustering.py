@@ -1,0 +1,230 @@
+"""Contacts become object hypotheses: where could the object each contact felt stand?
+
+A contact says an object touched the pad somewhere on its leading surface (its
+candidate points), on the outer side of the pad's surface there. So the
+object's *centre* lies a little beyond one of those points along the surface
+normal: between the narrowest and the widest object's half-width of the size
+class. That is a contact's *support*: a strip of possible centres, long where the
+pad was long. Where the supports of several contacts overlap, one object explains
+them all.
+
+Negative evidence counts too: a cell the sweeps passed over freely (coverage)
+cannot hold an object's centre, so it is removed from every support. A pad blip
+(a contact with no object) is swept over by the very next pass and leaves no
+support: it never becomes a hypothesis.
+
+The clustering itself is scikit-learn's: the cells with support, weighted by how
+many contacts agree there, are clustered with DBSCAN or mean-shift
+(`ClusterParams.method`; `bench/explore.py --clustering` measures both), and
+each contact joins the cluster its support overlaps most. A cluster becomes a
+`Hypothesis`: the centre of its best-agreed cells, an oriented footprint from
+the touch points and the spread of the possible centres, a height where a pad
+landed on it from above, and a confidence from how many contacts agree, from how
+many directions.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from sklearn.cluster import DBSCAN, MeanShift
+
+from skills.contact import Contact
+from skills.hypothesis import Hypothesis
+
+
+class ClusterParams(BaseModel):
+    """Clustering settings (scenario: `skills: {cluster: {...}}`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    method: Literal["dbscan", "meanshift"] = "dbscan"
+    cell_m: float = Field(0.01, gt=0.0)  # grid of possible centres
+    min_half_width: float = Field(0.02, gt=0.0)  # the size class, as half-widths (m)
+    max_half_width: float = Field(0.06, gt=0.0)
+    tolerance_m: float = Field(0.015, ge=0.0)  # stopping overshoot and pad compression (m)
+    dbscan_eps_m: float = Field(0.015, gt=0.0)
+    meanshift_bandwidth_m: float = Field(0.04, gt=0.0)
+    min_cells: int = Field(3, ge=1)  # fewer possible centres than this is no object
+    merge_m: float = Field(0.08, ge=0.0)  # hypotheses closer than this are one object
+
+
+def region_grid(region_x: tuple[float, float], region_y: tuple[float, float], cell: float) -> np.ndarray:
+    """Cell centres (n, 2) over the region where object centres may be."""
+    xs = np.arange(region_x[0] + cell / 2, region_x[1], cell)
+    ys = np.arange(region_y[0] + cell / 2, region_y[1], cell)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+
+def support(contact: Contact, cells: np.ndarray, params: ClusterParams) -> np.ndarray:
+    """Which cells could hold the centre of the object this contact touched (bool, per cell)."""
+    points = contact.candidate_points()[:, :2]
+    normals = contact.candidate_normals()[:, :2]
+    length = np.linalg.norm(normals, axis=1)
+    flat = length > 0.3  # a surface facing sideways: the centre lies beyond it
+    out = np.zeros(len(cells), dtype=bool)
+    lo, hi, tol = params.min_half_width, params.max_half_width, params.tolerance_m
+    box_lo = points.min(axis=0) - hi - tol
+    box_hi = points.max(axis=0) + hi + tol
+    near = np.all((cells >= box_lo) & (cells <= box_hi), axis=1)
+    if not near.any():
+        return out
+    p = cells[near]
+    best = np.full(len(p), np.inf)
+    if flat.any():
+        u = normals[flat] / length[flat, None]
+        a = points[flat] + lo * u
+        rel = p[:, None, :] - a[None, :, :]
+        t = np.clip(np.einsum("nkd,kd->nk", rel, u), 0.0, hi - lo)
+        d = np.linalg.norm(rel - t[:, :, None] * u[None, :, :], axis=2)
+        best = np.minimum(best, d.min(axis=1))
+    if (~flat).any():  # pressed from above: the centre is under the pad, within a half-width
+        d = np.linalg.norm(p[:, None, :] - points[~flat][None, :, :], axis=2) - hi
+        best = np.minimum(best, np.maximum(d, 0.0).min(axis=1))
+    out[np.flatnonzero(near)] = best <= tol
+    return out
+
+
+def _clusters(cells: np.ndarray, weight: np.ndarray, params: ClusterParams) -> np.ndarray:
+    """Cluster label per supported cell (-1: none), by the configured method."""
+    if params.method == "dbscan":
+        model = DBSCAN(eps=params.dbscan_eps_m, min_samples=max(1, params.min_cells))
+        return model.fit(cells, sample_weight=weight).labels_
+    # Mean-shift has no weights: repeat each cell by its weight.
+    reps = np.repeat(np.arange(len(cells)), np.maximum(weight.astype(int), 1))
+    model = MeanShift(bandwidth=params.meanshift_bandwidth_m, bin_seeding=True, cluster_all=True)
+    labels = model.fit(cells[reps]).labels_
+    out = np.full(len(cells), -1)
+    for k in range(len(cells)):
+        out[k] = np.bincount(labels[reps == k]).argmax()
+    return out
+
+
+def cluster_contacts(
+    contacts: Sequence[Contact],
+    cells: np.ndarray,
+    free: np.ndarray | None = None,
+    params: ClusterParams | None = None,
+    table_z: float = 0.0,
+) -> tuple[list[Hypothesis], list[int]]:
+    """Object hypotheses from contacts, and each contact's hypothesis index (-1: noise).
+
+    Args:
+        contacts: what the sweeps felt.
+        cells: (n, 2) grid of possible object centres (the region).
+        free: (n,) cells the sweeps passed over freely; None when unknown.
+        params: settings.
+        table_z: the table's height (heights are reported above it).
+    """
+    params = params or ClusterParams()
+    free = np.zeros(len(cells), dtype=bool) if free is None else np.asarray(free, dtype=bool)
+    if not contacts:
+        return [], []
+    masks = np.array([support(c, cells, params) & ~free for c in contacts])
+    votes = masks.sum(axis=0)
+    # Each contact keeps only its best-agreed part: where most other contacts agree with it.
+    best = np.zeros_like(masks)
+    for i, m in enumerate(masks):
+        if m.any():
+            best[i] = m & (votes == votes[m].max())
+    keep = best.any(axis=0)
+    if not keep.any():
+        return [], [-1] * len(contacts)
+    labels = np.full(len(cells), -1)
+    labels[keep] = _clusters(cells[keep], votes[keep].astype(float) ** 2, params)
+    assignment = []
+    for i in range(len(contacts)):
+        ids = labels[best[i] & (labels >= 0)]
+        assignment.append(int(np.bincount(ids).argmax()) if len(ids) else -1)
+    hypotheses, final = _hypotheses(contacts, cells, masks, assignment, params, table_z)
+    return hypotheses, final
+
+
+def _hypotheses(contacts, cells, masks, assignment, params, table_z):
+    """One hypothesis per cluster that contacts joined; near ones merged."""
+    groups: dict[int, list[int]] = {}
+    for i, k in enumerate(assignment):
+        if k >= 0:
+            groups.setdefault(k, []).append(i)
+    raw = []
+    for members in groups.values():
+        common = np.logical_and.reduce(masks[members])
+        if common.sum() < params.min_cells:  # no single place explains them all: the best-agreed one
+            region = masks[members].sum(axis=0)
+            common = region == region.max()
+        if common.sum() < params.min_cells:
+            continue
+        raw.append((members, common))
+    # Merge hypotheses whose centres are closer than an object could be to another.
+    merged: list[tuple[list[int], np.ndarray]] = []
+    for members, common in sorted(raw, key=lambda r: -len(r[0])):
+        centre = cells[common].mean(axis=0)
+        for j, (m2, c2) in enumerate(merged):
+            if np.linalg.norm(cells[c2].mean(axis=0) - centre) < params.merge_m:
+                both = c2 & common
+                merged[j] = (m2 + members, both if both.sum() >= params.min_cells else c2 | common)
+                break
+        else:
+            merged.append((list(members), common))
+    hypotheses, final = [], [-1] * len(contacts)
+    for k, (members, common) in enumerate(merged):
+        for i in members:
+            final[i] = k
+        hypotheses.append(_describe(k, [contacts[i] for i in members], cells[common], params, table_z))
+    return hypotheses, final
+
+
+def _touch_points(contacts: list[Contact], centre: np.ndarray, params: ClusterParams) -> np.ndarray:
+    """Per contact, the candidate point most consistent with an object at `centre`."""
+    out = []
+    for c in contacts:
+        pts = c.candidate_points()
+        d = np.linalg.norm(pts[:, :2] - centre[None, :], axis=1)
+        target = 0.5 * (params.min_half_width + params.max_half_width)
+        out.append(pts[int(np.argmin(np.abs(d - target)))])
+    return np.array(out)
+
+
+def _describe(
+    index: int, contacts: list[Contact], centres: np.ndarray, params: ClusterParams, table_z: float
+) -> Hypothesis:
+    """Position, oriented footprint, height and confidence of one cluster."""
+    centre = centres.mean(axis=0)
+    touches = _touch_points(contacts, centre, params)
+    # The footprint: the possible centres' spread plus the object around them, from the touches.
+    spread = centres - centre
+    cov = np.cov(spread.T) if len(spread) > 2 else np.eye(2) * 1e-4
+    evals, evecs = np.linalg.eigh(cov)
+    major = evecs[:, 1]
+    yaw = math.atan2(major[1], major[0])
+    axes = np.stack([major, evecs[:, 0]])
+    reach = np.abs((touches[:, :2] - centre) @ axes.T).max(axis=0) if len(touches) else np.zeros(2)
+    half = np.clip(reach, params.min_half_width, params.max_half_width)
+    size = (float(2 * half[0]), float(2 * half[1]))
+    uncertainty = tuple(float(2 * math.sqrt(max(v, 0.0))) for v in evals[::-1])
+    directions = {
+        (round(c.direction[0], 1), round(c.direction[1], 1), round(c.direction[2], 1)) for c in contacts
+    }
+    tops = [c.point[2] for c in contacts if c.source == "lower"]
+    height = float(max(tops) - table_z) if tops else None
+    lowest_side = [min(p[2] for p in c.candidate_points()) - table_z for c in contacts if c.source != "lower"]
+    n = len(contacts)
+    confidence = 1.0 - math.exp(-0.6 * n) * (0.7 if len(directions) > 1 else 1.0)
+    confidence *= 1.0 / (1.0 + max(uncertainty) / 0.05)
+    return Hypothesis(
+        name=f"h{index}",
+        position=(float(centre[0]), float(centre[1])),
+        size=size,
+        yaw=yaw,
+        height=height,
+        min_height=float(max(lowest_side)) if lowest_side else None,
+        confidence=float(min(max(confidence, 0.0), 1.0)),
+        n_contacts=n,
+        uncertainty=uncertainty,
+        axis=(float(major[0]), float(major[1])),
+    )

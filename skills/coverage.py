@@ -1,0 +1,208 @@
+"""Which part of the table the sweeps have felt: a grid of possible object centres.
+
+A cell of the region is *covered* when a low pad has passed over it freely: an
+object of the size class standing there (centre in the cell, half-width at least
+`object_min_half_width`, top above `min_object_height`) would have been met.
+A sweep that stops on a touch covers only the stretch it travelled. Cells close
+to a felt contact point are *explained* by that contact's object. What is
+neither is *unexplored*: the sweep plans its next cane-tip pass over the largest
+unexplored stretch within the reach of one tip shape, and marks those cells as
+tried for that shape, so that a pass blocked again by an object does not repeat.
+
+Everything here comes from the robot's own joint angles and its model: no truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from skills.sweep_plan import ArmShape, SweepParams, footprint, heading
+from skills.workcell import Workcell
+
+FREE_MARGIN_M = 0.015  # stopping overshoot and pad compression: a touched object's centre may be this near
+SPLIT_RAD = 0.12  # unexplored cells further apart than this in angle get separate passes
+
+
+@dataclass(frozen=True)
+class PassPlan:
+    """A cane-tip pass: the shape, the headings to sweep from and to, and the cells it is for."""
+
+    shape: ArmShape
+    heading_from: float
+    heading_to: float
+    cells: np.ndarray  # indices into the grid
+
+    @property
+    def n_cells(self) -> int:
+        return len(self.cells)
+
+
+class CoverageMap:
+    """Cells of the region (possible object centres) and what the sweeps know of each."""
+
+    def __init__(self, workcell: Workcell, params: SweepParams, pads: tuple[int, ...] = tuple(range(11))):
+        self.params = params
+        self.pads = pads
+        c = params.cell_m
+        xs = np.arange(workcell.region_x[0] + c / 2, workcell.region_x[1], c)
+        ys = np.arange(workcell.region_y[0] + c / 2, workcell.region_y[1], c)
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        self.x, self.y = gx.ravel(), gy.ravel()
+        self.r = np.hypot(self.x, self.y)
+        self.phi = np.arctan2(self.y, self.x)
+        n = len(self.x)
+        self.covered = np.zeros(n, dtype=bool)
+        self.free = np.zeros(n, dtype=bool)  # certainly no object centre: covered with a safety margin
+        self.explained = np.zeros(n, dtype=bool)
+        self.tried: dict[str, np.ndarray] = {}
+
+    # -- what the sweeps did ---------------------------------------------------------------------
+    def _footprint(self, shape: ArmShape, strict: bool = False):
+        p = self.params
+        grow = max(0.0, p.object_min_half_width - FREE_MARGIN_M) if strict else p.object_min_half_width
+        return footprint(shape, p.min_object_height, grow, self.pads)
+
+    def _reach(self, shape: ArmShape, strict: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Per cell and disc: whether the disc's ring reaches the cell's radius, and the angular half-span."""
+        fp = self._footprint(shape, strict)
+        r = self.r[:, None]
+        rho, w = fp.rho[None, :], fp.width[None, :]
+        ok = np.abs(r - rho) <= w
+        cos = np.clip((r * r + rho * rho - w * w) / (2 * r * np.maximum(rho, 1e-6)), -1.0, 1.0)
+        return ok, np.where(ok, np.arccos(cos), -1.0)
+
+    def mark_sweep(self, shape: ArmShape, pan_a: float, pan_b: float) -> int:
+        """Cover what the shape's low discs passed over while the base turned from pan_a to pan_b."""
+        new = 0
+        for strict in (False, True):
+            fp = self._footprint(shape, strict)
+            if len(fp.rho) == 0:
+                return 0
+            lo, hi = sorted((heading(pan_a), heading(pan_b)))
+            ok, half = self._reach(shape, strict)
+            rel = np.remainder(self.phi[:, None] - fp.phi[None, :] - lo + math.pi, math.tau) - math.pi
+            hit = (ok & (rel >= -half) & (rel <= (hi - lo) + half)).any(axis=1)
+            if strict:
+                self.free |= hit
+            else:
+                new = int((hit & ~self.covered).sum())
+                self.covered |= hit
+        return new
+
+    def explain(self, points: list[tuple[float, float, float]]) -> None:
+        """Cells this close to a felt point belong to the object felt there."""
+        if self.params.explained_m <= 0:
+            return
+        for x, y, _ in points:
+            self.explained |= np.hypot(self.x - x, self.y - y) <= self.params.explained_m
+
+    def landing_clear(
+        self, shape: ArmShape, pan: float, points: np.ndarray, distance: float, max_height: float
+    ) -> bool:
+        """Whether the shape lowered at `pan` keeps every pad that may touch `distance` from the points."""
+        if len(points) == 0:
+            return True
+        fp = footprint(shape, max_height, 0.0, self.pads, inset=False)
+        angle = fp.phi + heading(pan)
+        discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
+        gaps = np.linalg.norm(discs[:, None, :] - np.asarray(points)[None, :, :2], axis=2) - fp.width[:, None]
+        return bool(gaps.min() >= distance)
+
+    def safe_intervals(
+        self,
+        shape: ArmShape,
+        heading_from: float,
+        heading_to: float,
+        points: np.ndarray,
+        distance: float,
+        max_height: float,
+    ) -> list[tuple[float, float]]:
+        """The parts of a pass whose raised pads keep `distance` from known contact points.
+
+        A pad whose bottom is above the shortest object's top but below the tallest one's
+        (a tip's forearm) would meet a tall object near its top, where the lightest tip
+        over before they press a pad past its threshold: such pads must not sweep over
+        objects already felt. Returns (from, to) heading intervals in the pass's direction.
+        """
+        step = math.radians(0.5)
+        n = max(2, math.ceil(abs(heading_to - heading_from) / step) + 1)
+        headings = np.linspace(heading_from, heading_to, n)
+        if len(points) == 0:
+            return [(heading_from, heading_to)]
+        p = self.params
+        mid = footprint(shape, max_height, 0.0, self.pads, inset=False, above=p.min_object_height)
+        if len(mid.rho) == 0:
+            return [(heading_from, heading_to)]
+        rho, phi, width = mid.rho, mid.phi, mid.width
+        xy = np.asarray(points)[:, :2]
+        safe = []
+        for h in headings:
+            discs = np.stack([rho * np.cos(phi + h), rho * np.sin(phi + h)], axis=1)
+            gaps = np.linalg.norm(discs[:, None, :] - xy[None, :, :], axis=2) - width[:, None]
+            safe.append(bool(gaps.min() >= distance))
+        intervals: list[tuple[float, float]] = []
+        start = None
+        for k, (h, ok) in enumerate(zip(headings, safe, strict=True)):
+            if ok and start is None:
+                start = h
+            if not ok and start is not None:
+                intervals.append((start, headings[k - 1]))
+                start = None
+        if start is not None:
+            intervals.append((start, headings[-1]))
+        return [(a, b) for a, b in intervals if abs(b - a) >= math.radians(2.0)]
+
+    # -- what is left ----------------------------------------------------------------------------
+    @property
+    def unexplored(self) -> np.ndarray:
+        return ~self.covered & ~self.explained
+
+    def fraction_covered(self) -> float:
+        return float(np.mean(self.covered | self.explained)) if len(self.covered) else 1.0
+
+    def next_pass(self, shapes: list[ArmShape], arm_heading: float) -> PassPlan | None:
+        """The tip pass over the largest unexplored stretch a shape can still try, or None."""
+        best: PassPlan | None = None
+        for shape in shapes:
+            tried = self.tried.setdefault(shape.name, np.zeros(len(self.r), dtype=bool))
+            ok, half = self._reach(shape)
+            reachable = ok.any(axis=1)
+            todo = np.flatnonzero(self.unexplored & reachable & ~tried)
+            if len(todo) < self.params.min_unexplored_cells:
+                continue
+            fp = self._footprint(shape)
+            # The heading that puts the cell under the middle of the discs that reach its radius.
+            weights = ok[todo].astype(float)
+            offset = (weights * fp.phi[None, :]).sum(axis=1) / weights.sum(axis=1)
+            needed = self.phi[todo] - offset
+            order = np.argsort(needed)
+            groups = np.split(order, np.flatnonzero(np.diff(needed[order]) > SPLIT_RAD) + 1)
+            for group in groups:
+                if len(group) < self.params.min_unexplored_cells:
+                    continue
+                cells = todo[group]
+                margin = math.radians(self.params.margin_deg) + float(np.max(half[cells][ok[cells]]))
+                a, b = float(needed[group].min()) - margin, float(needed[group].max()) + margin
+                if abs(arm_heading - b) < abs(arm_heading - a):
+                    a, b = b, a
+                plan = PassPlan(shape, a, b, cells)
+                if best is None or plan.n_cells > best.n_cells:
+                    best = plan
+        return best
+
+    def mark_tried(self, plan: PassPlan) -> None:
+        self.tried.setdefault(plan.shape.name, np.zeros(len(self.r), dtype=bool))[plan.cells] = True
+
+    def as_dict(self) -> dict:
+        """For the episode record and the plot: the grid and what is covered."""
+        return {
+            "cell_m": self.params.cell_m,
+            "x": [round(float(v), 4) for v in self.x],
+            "y": [round(float(v), 4) for v in self.y],
+            "covered": [bool(v) for v in self.covered],
+            "explained": [bool(v) for v in self.explained],
+            "fraction": round(self.fraction_covered(), 4),
+        }

@@ -375,9 +375,11 @@ class CloseBlind(_GraspBehaviour):
         assert self.robot is not None
         self.log.attempts += 1
         self.log.note(self.robot.time, "grasp attempt", variant="blind")
+        # The pads' rest reading is kept for the release check in the bin; the grasp ignores them.
+        rest = yield from self.rest_forces()
         yield from self.gripper(0.0, self.params.force_n, 0.1)
         snap = self.snap
-        self.bb.grip = Grip(0.0, np.zeros(2), haptic=False, state="closed")
+        self.bb.grip = Grip(0.0, rest, haptic=False, state="closed")
         self.feedback_message = f"closed to {snap.gripper_width * 100:.1f} cm at {self.params.force_n:.0f} N"
 
 

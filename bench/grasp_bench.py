@@ -105,17 +105,18 @@ def main() -> None:
             binned = sum(r["in_bin"] for r in rows)
             fragile = [r for r in rows if r["object"] == "glass"]
             name = "haptic" if haptic else "blind"
+            broken = sum(r["broken"] for r in fragile)
+            toppled = sum(r["toppled"] for r in rows)
+            per_pick = statistics.median(r["robot_time_s"] for r in rows)
+            speed = sum(r["robot_time_s"] for r in rows) / sum(r["wall_time_s"] for r in rows)
             print(
-                f"{name:>6}: in bin {binned}/{len(rows)}, glass broken {sum(r['broken'] for r in fragile)}"
-                f"/{len(fragile)}, toppled {sum(r['toppled'] for r in rows)}, robot time per pick "
-                f"{statistics.median(r['robot_time_s'] for r in rows):.1f} s (median, incl. 0.2 s calibration), "
-                f"x real time {sum(r['robot_time_s'] for r in rows) / sum(r['wall_time_s'] for r in rows):.1f}"
+                f"{name:>6}: in bin {binned}/{len(rows)}, glass broken {broken}/{len(fragile)}, "
+                f"toppled {toppled}, robot time per pick {per_pick:.1f} s (median), x real time {speed:.1f}"
             )
             for r in rows:
                 if not r["in_bin"] or r["broken"]:
-                    print(
-                        f"        {r['object']:>6} off {100 * r['error_m']:.1f} cm: {r['reason'] or 'not in bin'}"
-                    )
+                    why = r["reason"] or "not in bin"
+                    print(f"        {r['object']:>6} off {100 * r['error_m']:.1f} cm: {why}")
 
 
 if __name__ == "__main__":

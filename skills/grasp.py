@@ -53,6 +53,9 @@ from skills.motion.planner import plan as plan_joints
 from skills.workcell import Workcell
 
 GRIP_FORCE_FLOOR = rm.GRIP_FORCE_RANGE[0]
+SLOW_ZONE_M = 0.025  # the last part of a haptic descent, where the gripper body may meet a top
+# The body and fingers are rigid: at this speed a top met stops the arm before 150 N.
+SLOW_DESCENT_M_S = 0.008
 HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was never felt
 REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
@@ -249,6 +252,18 @@ class ApproachPregrasp(_GraspBehaviour):
             yield from self.move_line(bare, up, 0.15, self.guard(PAD_GUARD), None, "back off")
             if model.first_collision(self.robot.commanded_q, width) is None:
                 return
+        # Still inside a hypothesis box high above the table: the box is wrong, not the arm.
+        for _ in range(4):
+            pair = model.first_collision(self.robot.commanded_q, width)
+            if pair is None:
+                return
+            hypothesis = next(
+                (n.strip() for n in pair.split(" - ") if n.strip().startswith("hypothesis ")), None
+            )
+            if hypothesis is None:
+                raise StepFailedError(f"could not back off clear: {pair}")
+            model.remove_obstacle(hypothesis)
+            self.log.note(self.snap.time, "ignored a hypothesis the arm stands in", hypothesis=hypothesis)
         raise StepFailedError("could not back off clear of the hypotheses")
 
 
@@ -278,13 +293,33 @@ class DescendToGrasp(_GraspBehaviour):
         rest = yield from self.rest_forces()
         wrist_rest = self.snap.wrench[:3].copy()
         corrections = 0
+        grasp_z = grasp.grasp_z
         while True:
-            goal = down_pose((center[0], center[1], grasp.grasp_z), grasp.closing_yaw)
             guard = _touch_guard(rest, params.touch_n, wrist_rest)
-            motion = yield from self.move_line(
-                model, goal, params.descent_speed_m_s, guard, grasp.opening, "descent"
-            )
+            z_now = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
+            motion = None
+            if z_now > grasp_z + SLOW_ZONE_M + 0.005:
+                # Quickly while the gripper body is surely above the top, slowly where it may meet it.
+                goal = down_pose((center[0], center[1], grasp_z + SLOW_ZONE_M), grasp.closing_yaw)
+                motion = yield from self.move_line(
+                    model, goal, params.descent_speed_m_s, guard, grasp.opening, "descent"
+                )
+            if motion is None or not motion.reason:
+                goal = down_pose((center[0], center[1], grasp_z), grasp.closing_yaw)
+                motion = yield from self.move_line(
+                    model, goal, SLOW_DESCENT_M_S, guard, grasp.opening, "descent"
+                )
             if not motion.reason:
+                break
+            z_stop = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
+            no_pad = float(finger_forces(self.snap.taxels, rest).max()) < params.touch_n
+            if no_pad and motion.reason.startswith("wrist") and z_stop < grasp_z + SLOW_ZONE_M + 0.005:
+                # The body met a top above the estimate: the object is taller. Grasp from here.
+                grasp_z = z_stop + 0.015
+                up = np.array([0.0, 0.0, grasp_z - z_stop])
+                yield from self.move_line(model, up, 0.02, None, grasp.opening, "back off the top")
+                self.log.note(self.snap.time, "taller than estimated", grasp_z=round(grasp_z, 3))
+                self.bb.plan = grasp = replace(grasp, grasp_z=grasp_z)
                 break
             if corrections >= params.max_recentre:
                 raise StepFailedError(f"still touching after {corrections} corrections: {motion.reason}")

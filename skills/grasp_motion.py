@@ -191,5 +191,11 @@ def timed_line(path: np.ndarray, model: CollisionModel, speed_m_s: float) -> Joi
     wanted = distance / speed_m_s
     if fast.duration >= wanted:
         return fast
-    scale = max(0.02, min(1.0, fast.duration / wanted))
-    return time_path(path, speed_scale=scale)
+    # Ramp times do not shrink with the scale, so a short slow move needs a few rounds.
+    scale, trajectory = 1.0, fast
+    for _ in range(4):
+        scale = max(0.003, min(1.0, scale * trajectory.duration / wanted))
+        trajectory = time_path(path, speed_scale=scale)
+        if abs(trajectory.duration - wanted) < 0.05 * wanted:
+            break
+    return trajectory

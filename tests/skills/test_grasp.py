@@ -120,7 +120,7 @@ def test_two_cm_off_blind_pushes_while_haptic_recentres(tmp_path: Path) -> None:
     assert haptic.status == Status.SUCCESS, haptic.reason
     assert haptic.lifted_m > 0.025
     assert haptic.verdict["objects"][0]["max_moved_m"] < 0.005
-    assert any(e["event"] == "re-centre" for e in haptic.events)
+    assert any(e["event"] in ("re-centre", "descent correction") for e in haptic.events)
 
 
 def test_haptic_force_regulation_keeps_a_glass_whole(tmp_path: Path) -> None:

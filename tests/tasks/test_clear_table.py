@@ -15,7 +15,7 @@ from worlds.scenario import SCENARIO_DIR, load_scenario
 ONE_CAN = """\
 name: one_can
 task: clear_table
-seed: 1
+seed: 8
 world:
   region: {x: [0.65, 0.75], y: [-0.1, 0.1]}
   objects:

@@ -107,12 +107,13 @@ class ObjectEstimate:
         return replace(self, uncertain_yaw=closing_yaw + math.pi / 2, searched=self.searched + 1)
 
 
-def as_estimate(target: object, name: str = "object") -> ObjectEstimate:
+def as_estimate(target: object, name: str = "object", default_height: float = 0.3) -> ObjectEstimate:
     """Any hypothesis-like object as an `ObjectEstimate`.
 
-    Accepts a `GraspTarget`, or the exploration's hypothesis with ``position`` (x, y[, z]),
-    ``size`` or ``footprint`` (x, y), ``yaw`` and ``height`` (and optionally ``name``,
-    ``shape``, ``confidence``), so the grasp does not depend on how exploration stores them.
+    Accepts a `GraspTarget`, or exploration's `skills.hypothesis.Hypothesis` (``position``,
+    ``size``, ``yaw``, ``height`` or None when no top was felt, ``uncertainty`` (along,
+    across; two sigma) along ``axis``, ``shape``), so the grasp does not depend on how
+    exploration stores them. A height never felt becomes `default_height` (the size class).
     """
     if isinstance(target, ObjectEstimate):
         return target
@@ -122,21 +123,42 @@ def as_estimate(target: object, name: str = "object") -> ObjectEstimate:
             if hasattr(target, n):
                 value = getattr(target, n)
                 return value() if callable(value) else value
-        if default is None:
-            raise AttributeError(f"{type(target).__name__} has none of {names}")
         return default
 
     center = first("center_xy", "position", "center")
-    size = first("size_xy", "footprint", "size", "extent")
+    size = first("size_xy", "footprint", "size", "extent", default=(0.07, 0.07))
+    if center is None:
+        raise AttributeError(f"{type(target).__name__} has no position")
     yaw = float(first("yaw", default=0.0))  # type: ignore[arg-type]
-    height = float(first("height", default=0.2))  # type: ignore[arg-type]
-    shape = str(first("shape", default=""))
+    raw_height = first("height")
+    height_known = raw_height is not None
+    height = float(raw_height) if height_known else default_height  # type: ignore[arg-type]
+    shape = str(first("shape", default="") or "")
     label = str(first("name", "label", "id", default=name))
     confidence = float(first("confidence", default=1.0))  # type: ignore[arg-type]
     cx, cy = (float(v) for v in list(center)[:2])  # type: ignore[call-overload]
     sx, sy = (float(v) for v in list(size)[:2])  # type: ignore[call-overload]
-    is_round = shape == "cylinder" or (shape == "" and abs(sx - sy) < 0.1 * max(sx, sy, 1e-6))
-    return ObjectEstimate(label, (cx, cy), (sx, sy), yaw, height, is_round, confidence)
+    is_round = shape == "cylinder" or (shape in ("", "unknown") and abs(sx - sy) < 0.1 * max(sx, sy, 1e-6))
+    uncertainty = first("uncertainty")
+    along = float(next(iter(uncertainty))) if uncertainty is not None else 0.0  # type: ignore[call-overload]
+    axis = first("axis")
+    uncertain_yaw = None
+    if axis is not None and along > 0:
+        ax, ay = (float(v) for v in list(axis)[:2])  # type: ignore[call-overload]
+        uncertain_yaw = math.atan2(ay, ax)
+    localized = bool(first("localized", default=False))
+    return ObjectEstimate(
+        label,
+        (cx, cy),
+        (sx, sy),
+        yaw,
+        height,
+        is_round,
+        confidence,
+        uncertainty_m=0.0 if localized else min(0.05, along),
+        uncertain_yaw=uncertain_yaw,
+        height_known=height_known,
+    )
 
 
 class GraspParams(BaseModel):

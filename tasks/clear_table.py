@@ -1,8 +1,8 @@
 """clear_table: find every object by touch, grasp it, carry it to the bin, release it.
 
 What it is: the seed system end to end (seed 002). The robot, knowing only its
-workcell, calibrates its skin, explores the table (sweeps, clusters the contacts
-into hypotheses), then for each hypothesis: plans a grasp, approaches, descends,
+workcell, calibrates its skin, explores the table (issue 4's sweeps and vote-map
+clustering of the contacts into hypotheses), then for each hypothesis: plans a grasp, approaches, descends,
 closes (with or without haptic feedback: the `grasp.haptic_feedback` parameter the
 `haptic` and `blind` variants set), lifts, verifies the grasp by touch and weight,
 carries the object to the bin and confirms the release. A failed attempt is tried
@@ -25,6 +25,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from skills.calibrate import CalibrateSkin
+from skills.clustering import ClusterParams, cluster_contacts, region_grid
 from skills.grasp import GraspLog, grasp_sequence
 from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate
 from skills.place import PlaceParams, place_sequence
@@ -48,6 +49,7 @@ KEYS = {
 PLACED_KEY = f"{NAMESPACE}/placed"
 RESULTS_KEY = f"{NAMESPACE}/object_results"
 CONTACTS_KEY = f"{NAMESPACE}/contacts"
+COVERAGE_KEY = f"{NAMESPACE}/coverage"
 
 
 def failed_leaf(behaviour: py_trees.behaviour.Behaviour) -> tuple[str, str] | None:
@@ -114,8 +116,10 @@ class ForEachObject(py_trees.decorators.Decorator):
         target_key: str,
         results_key: str,
         order_from: tuple[float, float],
+        default_height: float = 0.3,
     ) -> None:
         super().__init__(name=name, child=child)
+        self.default_height = default_height
         self.attempts_node = attempts
         self.order_from = order_from
         self.bb = self.attach_blackboard_client(name)
@@ -132,7 +136,9 @@ class ForEachObject(py_trees.decorators.Decorator):
 
     def initialise(self) -> None:
         hypotheses = self.bb.get("hypotheses") if self.bb.exists("hypotheses") else []
-        estimates = [as_estimate(h, f"object_{i}") for i, h in enumerate(hypotheses or [])]
+        estimates = [
+            as_estimate(h, f"object_{i}", self.default_height) for i, h in enumerate(hypotheses or [])
+        ]
         bx, by = self.order_from
         # Nearest the bin first: the carries are short and the arm leaves the far side untouched.
         self._queue = sorted(estimates, key=lambda e: math.hypot(e.center_xy[0] - bx, e.center_xy[1] - by))
@@ -196,110 +202,59 @@ class ForEachObject(py_trees.decorators.Decorator):
         return Status.RUNNING
 
 
-class HypothesesFromContacts(py_trees.behaviour.Behaviour):
-    """Explore (stand-in until issue 4's explore subtree lands): contacts -> hypotheses.
+class ClusterContacts(py_trees.behaviour.Behaviour):
+    """Cluster Contacts: issue 4's vote-map clustering of the sweep's contacts into hypotheses.
 
-    Greedy clustering of the sweep's contact points in the table plane; each cluster
-    becomes an object of the expected size class, standing a radius beyond the touched
-    surface along the pad's motion, as tall as the highest touch from above (else the
-    size class's height). Rough on purpose: the haptic grasp corrects what it finds.
-    Reads: contacts. Writes: hypotheses.
+    Reads: contacts, coverage (the cells the sweeps passed freely). Writes: hypotheses.
     """
 
     def __init__(
-        self, name: str, contacts_key: str, hypotheses_key: str, max_height: float, radius: float = 0.035
+        self,
+        name: str,
+        workcell: Workcell,
+        params: ClusterParams,
+        contacts_key: str,
+        coverage_key: str,
+        hypotheses_key: str,
     ) -> None:
         super().__init__(name)
-        self.radius = radius
-        self.max_height = max_height
+        self.workcell = workcell
+        self.params = params
         self.bb = self.attach_blackboard_client(name)
         self.bb.register_key("contacts", Access.READ, remap_to=contacts_key)
+        self.bb.register_key("coverage", Access.READ, remap_to=coverage_key)
         self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
 
     def update(self) -> Status:
         contacts = list(self.bb.get("contacts") if self.bb.exists("contacts") else [])
-        # Where each contact's object may stand: its leading surface pushed a radius ahead.
-        segments = [self._centres(c) for c in contacts]
-        clusters: list[list[int]] = []
-        for i, seg in enumerate(segments):
-            linked = [k for k, cl in enumerate(clusters) if min(_gap(seg, segments[j]) for j in cl) < 0.04]
-            merged = [i] + [j for k in linked for j in clusters[k]]
-            clusters = [cl for k, cl in enumerate(clusters) if k not in linked] + [merged]
-        hypotheses = []
-        for n, cluster in enumerate(clusters):
-            centre = _closest_point([segments[i] for i in cluster])
-            spread_yaw, spread = _spread(np.vstack([segments[i] for i in cluster]))
-            tops = [contacts[i].point[2] for i in cluster if contacts[i].source == "lower"]
-            height = max(tops) if tops else self.max_height
-            hypotheses.append(
-                ObjectEstimate(
-                    f"object_{n}",
-                    (float(centre[0]), float(centre[1])),
-                    (2 * self.radius, 2 * self.radius),
-                    0.0,
-                    float(height),
-                    round=True,
-                    confidence=min(1.0, len(cluster) / 3),
-                    uncertainty_m=min(0.05, spread),
-                    uncertain_yaw=spread_yaw,
-                    height_known=bool(tops),
-                )
-            )
+        coverage = self.bb.get("coverage") if self.bb.exists("coverage") else None
+        if coverage is not None:
+            cells, free = np.column_stack([coverage.x, coverage.y]), coverage.free
+        else:
+            w = self.workcell
+            cells, free = region_grid(w.region_x, w.region_y, self.params.cell_m), None
+        hypotheses, _ = cluster_contacts(contacts, cells, free, self.params, self.workcell.table_height)
         self.bb.hypotheses = hypotheses
         self.feedback_message = f"{len(hypotheses)} hypotheses from {len(contacts)} contacts"
         return Status.SUCCESS
-
-    def _centres(self, contact: Any) -> np.ndarray:
-        points = contact.candidate_points()[:, :2]
-        direction = np.asarray(contact.direction[:2], dtype=float)
-        norm = float(np.linalg.norm(direction))
-        if contact.source == "lower" or norm < 1e-6:
-            return points
-        return points + self.radius * direction / norm
-
-
-def _gap(a: np.ndarray, b: np.ndarray) -> float:
-    """Least distance between two sampled point sets (m)."""
-    return float(np.min(np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)))
-
-
-def _spread(points: np.ndarray) -> tuple[float, float]:
-    """The direction (yaw) the points spread along most, and half their extent along it."""
-    centred = points - points.mean(axis=0)
-    if len(points) < 2 or float(np.abs(centred).max()) < 1e-6:
-        return 0.0, 0.0
-    _, _, vt = np.linalg.svd(centred, full_matrices=False)
-    axis = vt[0]
-    along = centred @ axis
-    return math.atan2(axis[1], axis[0]), float(along.max() - along.min()) / 2
-
-
-def _closest_point(sets: list[np.ndarray]) -> np.ndarray:
-    """The point nearest all the sets at once (least sum of squared distances), on a 5 mm grid."""
-    every = np.vstack(sets)
-    lo, hi = every.min(axis=0) - 0.02, every.max(axis=0) + 0.02
-    xs = np.arange(lo[0], hi[0] + 1e-9, 0.005)
-    ys = np.arange(lo[1], hi[1] + 1e-9, 0.005)
-    grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
-    cost = np.zeros(len(grid))
-    for points in sets:
-        cost += np.min(np.linalg.norm(grid[:, None, :] - points[None, :, :], axis=2), axis=1) ** 2
-    return grid[int(np.argmin(cost))]
 
 
 def explore_subtree(
     scenario: Scenario, workcell: Workcell, hypotheses_key: str
 ) -> py_trees.behaviour.Behaviour:
-    """Issue 4's exploration when it is there; else the sweep and a stand-in clustering (named so)."""
+    """Explore: issue 4's sweep and contact clustering (its precise localization is not wired yet)."""
     sweep_params = skill_params(scenario, "sweep", SweepParams)
-    sweep = SweepTable("Sweep Table", workcell, sweep_params, contacts_key=CONTACTS_KEY)
+    cluster_params = skill_params(scenario, "cluster", ClusterParams)
+    sweep = SweepTable(
+        "Sweep Table", workcell, sweep_params, contacts_key=CONTACTS_KEY, coverage_key=COVERAGE_KEY
+    )
     return py_trees.composites.Sequence(
-        "Explore (stand-in)",
+        "Explore",
         memory=True,
         children=[
             SimTimeout("Sweep Budget", sweep, duration_s=scenario.budget.robot_time_s * 0.4),
-            HypothesesFromContacts(
-                "Cluster Contacts (stand-in)", CONTACTS_KEY, hypotheses_key, workcell.max_object_height
+            ClusterContacts(
+                "Cluster Contacts", workcell, cluster_params, CONTACTS_KEY, COVERAGE_KEY, hypotheses_key
             ),
         ],
     )
@@ -334,6 +289,7 @@ def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviou
         KEYS["target_key"],
         RESULTS_KEY,
         workcell.bin_position,
+        workcell.max_object_height,
     )
     return py_trees.composites.Sequence(
         "Clear Table",

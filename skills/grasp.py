@@ -36,6 +36,7 @@ from robots.kinematics import ik, tool_pose
 from robots.snapshot import Snapshot
 from skills.grasp_motion import RobotProcedure, StepFailedError, Steps, timed_line
 from skills.grasp_plan import (
+    PAD_HALF_LENGTH,
     TIPS_BELOW_TCP,
     GraspParams,
     GraspPlan,
@@ -437,12 +438,28 @@ class CloseHaptic(_GraspBehaviour):
         near = grasp.width_across + 0.012
         recentres = 0
         lowest = grasp.table_z + TIPS_BELOW_TCP + params.tip_clearance_m
+        searched = False
         while True:
             yield
             snap = self.snap
             forces = finger_forces(snap.taxels, rest)
             touching = forces > params.touch_n
             if touching.all():
+                z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
+                top = _top_from_rows(snap.taxels, rest, z)
+                if searched and top is not None and top - params.depth_below_top_m < z - 0.008:
+                    # Found by lowering: the top sits low on the pads. Open a little, go down to
+                    # the grasp depth below the top the taxels felt, and close again there.
+                    searched = False
+                    self.robot.set_gripper(snap.gripper_width + 0.01, GRIP_FORCE_FLOOR, 0.1)
+                    yield from self.wait(0.2)
+                    down = np.array([0.0, 0.0, max(top - params.depth_below_top_m, lowest) - z])
+                    guard = _touch_guard(
+                        finger_forces(self.snap.taxels) + 5.0, params.touch_n, self.snap.wrench[:3]
+                    )
+                    yield from self.move_line(model, down, 0.02, guard, snap.gripper_width + 0.012, "lower")
+                    self.log.note(self.snap.time, "top felt on the pads", top_z=round(top, 3))
+                    continue
                 break
             width = snap.gripper_width
             shift = min(width / 2 - grasp.width_across / 2, width / 2 - 0.004)
@@ -483,6 +500,7 @@ class CloseHaptic(_GraspBehaviour):
                         )
                     # A pad that touched on the way down found the object's side: close from here.
                     self.log.note(self.snap.time, "height search", tcp_z=round(z - HEIGHT_STEP_M, 3))
+                    searched = True
                     recentres = 0
                     continue
                 self.bb.target = target.searched_across(grasp.closing_yaw)
@@ -490,7 +508,7 @@ class CloseHaptic(_GraspBehaviour):
             # The fingers are position-controlled and stiff: the force at a touch grows with how far
             # the command leads the fingers, so near the object it leads by half a millimetre only.
             # Slowly only where the object is expected to be met; through the rest, quickly.
-            expected = grasp.width_across - 0.02 < width < near
+            expected = grasp.width_across - 0.012 < width < near
             lead = params.close_lead_m if expected else 8 * params.close_lead_m
             self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
         regulator = GripRegulator(
@@ -528,6 +546,21 @@ class CloseHaptic(_GraspBehaviour):
             f"{regulator.state.value}: {np.round(regulator.forces, 1)} N at {regulator.width * 100:.2f} cm "
             f"after {recentres} re-centres"
         )
+
+
+def _top_from_rows(taxels: np.ndarray, rest: np.ndarray, tcp_z: float) -> float | None:
+    """Where the object's top is, from the highest pad row that feels it (tool pointing down).
+
+    Row 0 is the pad's end nearest the gripper body, the highest point of the pad; the pad
+    spans the TCP height plus and minus half its length.
+    """
+    rows = np.asarray(taxels, dtype=float).sum(axis=(0, 2))
+    rows = rows - np.median(rows)
+    pressed = np.flatnonzero(rows > 0.1 * max(float(rows.max()), 1e-6))
+    if float(np.sum(rows.clip(0))) < 0.5 or len(pressed) == 0:
+        return None
+    n = len(rows)
+    return tcp_z + PAD_HALF_LENGTH - (pressed[0] + 0.5) / n * 2 * PAD_HALF_LENGTH
 
 
 def _one_finger_guard(rest: np.ndarray, finger: int, touch_n: float):

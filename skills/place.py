@@ -144,6 +144,12 @@ class CarryToBin(_PlaceBehaviour):
         )
         if motion.reason:
             raise StepFailedError(f"touched on the way: {motion.reason}")
+        snap = self.snap
+        grip: Grip = self.bb.grip
+        if grip.haptic and float(finger_forces(snap.taxels, grip.rest).max()) < self.params.touch_n:
+            raise StepFailedError("dropped on the way: the pads feel nothing")
+        if not grip.haptic and snap.gripper_width < 0.004:
+            raise StepFailedError("dropped on the way: the fingers closed")
         self.feedback_message = f"above bin slot {index}"
 
 

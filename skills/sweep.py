@@ -36,7 +36,7 @@ from robots.snapshot import MotionState
 from skills.contact import Contact, estimate_contact, pad_motion
 from skills.coverage import CoverageMap
 from skills.guards import GuardSpec, make_guard
-from skills.motion.timing import time_path
+from skills.motion.timing import JointTrajectory, time_path
 from skills.move import REST_SPEED
 from skills.sweep_plan import (
     ArmShape,
@@ -51,6 +51,7 @@ from skills.sweep_plan import (
 from skills.workcell import Workcell
 
 MAX_STEPS = 600  # a safety net: no sweep needs this many motions
+RAMP_SCALE = 0.5  # slow moves still accelerate at half the arm's limits
 STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straight up
 
 Step = tuple[str, np.ndarray, float, bool]  # (what, joint target, speed scale, guarded)
@@ -71,6 +72,23 @@ def _pad_points(q: np.ndarray) -> np.ndarray:
             half = pad.shape.size[1] / 2 * T[:3, 2]
             points += [T[:3, 3] + half, T[:3, 3] - half]
     return np.array(points)
+
+
+def timed(path: np.ndarray, scale: float) -> JointTrajectory:
+    """A joint path timed at `scale` of the joints' top speeds, accelerating briskly.
+
+    `time_path`'s speed_scale slows the acceleration and jerk with the speed, so a slow move
+    spends most of its time ramping up and down; a guarded move stops with the robot's own
+    ramp whatever its profile, so only the cruising speed needs to be low.
+    """
+    scale = float(min(max(scale, 1e-3), 1.0))
+    brisk = max(scale, RAMP_SCALE)
+    return time_path(
+        path,
+        max_velocity=np.array(rm.MAX_VELOCITY) * scale,
+        max_acceleration=np.array(rm.MAX_ACCELERATION) * brisk,
+        max_jerk=np.array(rm.MAX_JERK) * brisk,
+    )
 
 
 def speed_scale(q_from: np.ndarray, q_to: np.ndarray, speed_m_s: float) -> float:
@@ -378,7 +396,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         path = np.vstack([robot.commanded_q, target])
         calibration = self.bb.calibration
         guard = make_guard(self.guard_spec, calibration, robot.sense()) if guarded else None
-        self._motion_id = robot.execute(time_path(path, speed_scale=max(scale, 1e-3)), guard)
+        self._motion_id = robot.execute(timed(path, scale), guard)
         self.feedback_message = what
         return True
 

@@ -1,0 +1,782 @@
+"""The Localize Hypotheses behaviour: the robot pins each hypothesis down by touch.
+
+For every hypothesis on the blackboard (a loop over them, each within its own
+sim-time budget):
+
+1. **Near side, soft**: the arm takes the cane-tip shape (wrist low, tool up) a
+   little nearer the base than the object can be, and extends along the line
+   through it until wrist pad 8 (a soft cylinder across the line, 22 cm long)
+   meets the object's side nearest the base. A rigid part landing on an object
+   stops against the motors' full force (a protective stop, and it would break a
+   glass), so what the robot does not know yet it meets with its soft pads.
+2. **Top, soft**: pad 8 lowers onto the top just beyond that side: the height.
+3. **Outline, with the fingertips**: the gripper points down with its fingers wide
+   open around the object, which the near side and the size class now guarantee
+   fits between them, the fingertip pads a little below the top (the body clears
+   it); it slides along the closing axis one way and the other, guarded by the
+   taxels: each finger's pad meets the near side, a point of the outline (where
+   across the pad the taxels felt it). Then the closing axis turns by 45 degrees,
+   four directions in all, re-centring after each.
+4. **Fit** a circle or a rectangle to the outline points and the near side
+   (`skills.probe`): centre, size, yaw; the height from step 2.
+
+A hypothesis whose near side is not found is dropped. Motions are planned with
+OMPL around everything known (table, bin, the other hypotheses grown by a
+margin), or follow straight lines (`skills.motion.cartesian`), timed by Ruckig;
+`update()` only polls the robot's controller.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, Status
+from pydantic import BaseModel, ConfigDict, Field
+
+from robots import model as rm
+from robots.frames import link_poses, pad_poses
+from robots.kinematics import fk
+from robots.robot import Guard, Robot
+from robots.snapshot import MotionState, Snapshot
+from skills.guards import GuardSpec, make_guard
+from skills.hypothesis import Hypothesis
+from skills.motion.cartesian import straight_line
+from skills.motion.collision import CollisionModel
+from skills.motion.obstacles import bin_obstacles, table_obstacle
+from skills.motion.planner import plan, plan_to_pose
+from skills.motion.timing import JointTrajectory, time_path
+from skills.move import REST_SPEED
+from skills.probe import FootprintFit, Support, Touch, down_pose, fit_footprint, taxel_offset
+from skills.sweep import speed_scale, timed
+from skills.sweep_plan import ArmShape, hover_shape, pan_for
+from skills.workcell import Workcell
+
+FINGER_HANG = rm.FINGER_LENGTH - rm.FINGERTIP_PAD_SIZE[2] / 2  # TCP to the gripper body's bottom (m)
+TIP_BELOW_TCP = rm.FINGERTIP_PAD_SIZE[2] / 2  # TCP to the fingertips' lower end (m)
+TAXEL_DELAY_S = 0.013  # mean wait for the next taxel sample and control period after a touch
+PAD_DELAY_S = 0.0  # a pad's 25 Hz sampling and lag, less the soft shell's give: about nothing (measured)
+TOP_DELAY_S = 0.03  # a pad lowered onto a top: its delay less what the soft shell gives
+PAD8 = 8
+PAD8_LATERAL = rm.MODEL.pads[PAD8].shape.xyz[2]  # pad 8's centre along the wrist axis (m)
+PAD8_RADIUS = rm.MODEL.pads[PAD8].shape.size[0]
+ALL_PADS = tuple(range(11))
+
+
+class LocalizeParams(BaseModel):
+    """Probing settings (scenario: `skills: {localize: {...}}`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    open_width_m: float = Field(0.15, gt=0.0, le=0.16)
+    directions: int = Field(4, ge=1, le=8)  # closing-axis directions, evenly over 180 degrees
+    max_half_width: float = Field(0.06, gt=0.0)  # the size class
+    min_half_width: float = Field(0.02, gt=0.0)
+    approach_speed_m_s: float = Field(0.5, gt=0.0)  # planned moves above everything expected
+    pad_speed_m_s: float = Field(0.1, gt=0.0)  # a soft pad towards an object (the sweep's speed)
+    lower_speed_m_s: float = Field(0.15, gt=0.0)  # a soft pad onto a top (pressing down tips nothing)
+    descend_speed_m_s: float = Field(0.12, gt=0.0)  # fingertips down beside a known object
+    probe_speed_m_s: float = Field(0.04, gt=0.0)  # a finger pad towards a side (slower tips light ones)
+    return_speed_m_s: float = Field(0.2, gt=0.0)
+    rise_speed_m_s: float = Field(0.3, gt=0.0)  # away from what was touched
+    taxel_force_n: float = Field(0.22, gt=0.0)  # on the strongest 3 x 3 block of taxels
+    wrench_force_n: float = Field(5.0, gt=0.0)
+    probe_below_top_m: float = Field(0.045, gt=0.0)  # fingertip pads this far below the top
+    table_clearance_m: float = Field(0.006, gt=0.0)  # lowest fingertip above the table
+    tip_wrist_z: float = Field(0.085, gt=0.05)  # the cane tip's wrist height (m)
+    hypothesis_margin_m: float = Field(0.02, ge=0.0)  # others are grown by this for planning
+    budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
+
+
+@dataclass
+class _Move:
+    """A motion step: a joint path to follow at a speed of its fastest point, and its guard.
+
+    `tool` True: the speed is the tool's (straight tool lines); False: the pads'.
+    """
+
+    what: str
+    path: np.ndarray
+    speed_m_s: float
+    guard: GuardSpec | None
+    tool: bool = True
+    taxel_n: float | None = None  # also stop when a finger pad feels this much (debounced)
+
+
+@dataclass
+class _Grip:
+    what: str
+    width: float
+
+
+@dataclass
+class _Result:
+    """What the last step ended with."""
+
+    touched: bool
+    reason: str
+    snap: Snapshot
+    speed: float
+
+
+def _tool_speed_scale(path: np.ndarray, speed_m_s: float, base: np.ndarray) -> float:
+    """The `timed` scale at which the tool (and the flange) cruise at about speed_m_s."""
+    full = time_path(path, speed_scale=1.0)
+    if full.duration <= 0.0:
+        return 1.0
+    times = np.linspace(0.0, full.duration, 40)
+    qs, _ = full.sample_many(times)
+    tips = np.array([fk(q, rm.TOOL_OFFSET, base)[:3, 3] for q in qs])
+    flange = np.array([fk(q, 0.0, base)[:3, 3] for q in qs])
+    dt = times[1] - times[0]
+    peak = max(
+        float(np.max(np.linalg.norm(np.diff(tips, axis=0), axis=1))) / dt,
+        float(np.max(np.linalg.norm(np.diff(flange, axis=0), axis=1))) / dt,
+        1e-6,
+    )
+    return float(min(1.0, max(1e-3, speed_m_s / peak)))
+
+
+def _pad_speed_scale(path: np.ndarray, speed_m_s: float) -> float:
+    """The time_path scale that keeps every pad below speed_m_s along a joint path."""
+    scales = [speed_scale(a, b, speed_m_s) for a, b in itertools.pairwise(path)]
+    return float(max(1e-3, min(scales))) if scales else 1.0
+
+
+class LocalizeHypotheses(py_trees.behaviour.Behaviour):
+    """Probe every hypothesis on the blackboard and replace it with what the probes found.
+
+    Reads: `hypotheses_key` (list[Hypothesis]), the skin calibration.
+    Writes: `hypotheses_key` (localized ones replaced, unfound ones dropped),
+    `touches_key` (every probe touch, for the report and the plot), `rejected_key`
+    (the names of hypotheses the robot could not find).
+    SUCCESS when every hypothesis had its turn; FAILURE on a protective stop.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        workcell: Workcell,
+        params: LocalizeParams | None = None,
+        hypotheses_key: str = "/explore/hypotheses",
+        touches_key: str = "/explore/probe_touches",
+        rejected_key: str = "/explore/rejected",
+        calibration_key: str = "/skin/calibration",
+    ) -> None:
+        super().__init__(name)
+        self.workcell = workcell
+        self.params = params or LocalizeParams()
+        self.bb = self.attach_blackboard_client(name)
+        self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
+        self.bb.register_key("touches", Access.WRITE, remap_to=touches_key)
+        self.bb.register_key("rejected", Access.WRITE, remap_to=rejected_key)
+        self.bb.register_key("calibration", Access.READ, remap_to=calibration_key)
+        self._robot: Robot | None = None
+        self._world: CollisionModel | None = None
+        self._probe_world: CollisionModel | None = None
+        self._steps: Iterator[_Move | _Grip] | None = None
+        self._step: _Move | _Grip | None = None
+        self._motion_id = -1
+        self._result: _Result | None = None
+        self._grip_since = 0.0
+        self._hypothesis_start = 0.0
+        self._taxel_history: deque[np.ndarray] = deque(maxlen=8)
+        z0 = workcell.table_height
+        self._z_clear = z0 + workcell.max_object_height + 0.03  # everything known stands below this
+
+    def setup(self, **kwargs) -> None:
+        self._robot = kwargs["robot"]
+        self._world = kwargs.get("world_model")
+
+    def initialise(self) -> None:
+        assert self._robot is not None, "setup(robot=...) first"
+        if self._world is None:
+            self._world = _known_world(self.workcell, self._robot)
+        for key in ("touches", "rejected"):
+            if not self.bb.exists(key) or self.bb.get(key) is None:
+                self.bb.set(key, [])
+        wc = self.workcell
+        self._probe_world = CollisionModel(
+            [table_obstacle(wc.table_center, wc.table_size, wc.table_height)], base_pose=self._world.base_pose
+        )
+        self._steps = self._plan()
+        self._step = None
+        self._advance()
+
+    # -- the plan --------------------------------------------------------------------------------
+    def _hypotheses(self) -> list[Hypothesis]:
+        return list(self.bb.get("hypotheses") or []) if self.bb.exists("hypotheses") else []
+
+    def _plan(self) -> Iterator[_Move | _Grip]:
+        names = [h.name for h in self._hypotheses() if not h.localized]
+        for name in names:
+            current = next((h for h in self._hypotheses() if h.name == name), None)
+            if current is None:
+                continue
+            assert self._robot is not None
+            self._hypothesis_start = self._robot.time
+            self._sync_obstacles()
+            found = yield from self._localize(current)
+            hypotheses = [h for h in self._hypotheses() if h.name != name]
+            if found is None:
+                self.bb.rejected = [*self.bb.rejected, current.name]
+            else:
+                hypotheses.append(found)
+            hypotheses.sort(key=lambda h: h.name)
+            self.bb.hypotheses = hypotheses
+            self._sync_obstacles()
+        yield from self._rise_clear()
+
+    def _over_budget(self) -> bool:
+        assert self._robot is not None
+        return self._robot.time - self._hypothesis_start > self.params.budget_s
+
+    def _localize(self, h: Hypothesis) -> Iterator[_Move | _Grip]:
+        """Probe one hypothesis; returns the refined hypothesis, or None if nothing was found."""
+        p = self.params
+        z0 = self.workcell.table_height
+        near = yield from self._near_side(h)
+        if near is None:
+            yield from self._rise_clear()
+            return None
+        u, s_in, pan = near
+        top = yield from self._top(h, u, s_in, pan)
+        supports = [Support((float(u[0]), float(u[1])), s_in)]
+        v = np.array([-u[1], u[0]])
+        centre = (s_in + p.max_half_width) * u + float(np.dot(h.position, v)) * v
+        if top is None:  # nothing under the pad: too low to feel from above, or not there
+            return h.with_(
+                position=(float(centre[0]), float(centre[1])), localized=True, confidence=0.3, probes=1
+            )
+        yield _Grip("open", p.open_width_m)
+        touches: list[Touch] = []
+        z_probe = max(top - p.probe_below_top_m, z0 + p.table_clearance_m + TIP_BELOW_TCP + 0.004)
+        yaw0 = math.atan2(u[1], u[0])
+        # Along the line first: the near side and the size class put the object between the fingers.
+        order = [0.0, math.pi / 2] + [
+            math.pi / 2 + k * math.pi / p.directions for k in range(1, p.directions - 1)
+        ]
+        order = order[: p.directions]
+        # The first straddle, along the line, is safe wherever the object is across it; slide
+        # across until the taxels say the fingers' strip runs through the middle of the outline.
+        if not (yield from self._move_above(centre, yaw0)):
+            return h.with_(position=(float(centre[0]), float(centre[1])), height=top - z0, localized=True)
+        for k, turn in enumerate(order):
+            if self._over_budget():
+                break
+            yaw = yaw0 + turn
+            w = np.array([math.cos(yaw), math.sin(yaw)])
+            x_dir = np.array([-w[1], w[0]])  # the tool's x axis: across the finger pads
+            if k > 0:
+                if not self._fingers_clear(touches, supports, centre, yaw):
+                    continue  # the outline so far might reach under a finger: not this direction
+                yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
+                yield from self._turn_to(down_pose((centre[0], centre[1], top + 0.02 + TIP_BELOW_TCP), yaw))
+            shifts = [0.0, 0.025, -0.05, 0.075, -0.1] if k == 0 else [0.0]
+            for n_try, shift in enumerate(shifts):
+                if self._over_budget():
+                    break
+                if shift:
+                    yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
+                    centre = centre + shift * x_dir
+                    yield from self._line_to(
+                        np.array([*centre, top + 0.02 + TIP_BELOW_TCP]), p.return_speed_m_s, "across"
+                    )
+                found = yield from self._straddle(centre, yaw, z_probe, top, touches)
+                touches += found
+                if len(found) == 2:  # re-centre along this direction
+                    mid = 0.5 * (np.dot(found[0].point, w) + np.dot(found[1].point, w))
+                    centre = centre + (mid - float(centre @ w)) * w
+                offsets = [t.across for t in found if t.across is not None]
+                if k == 0 and offsets:
+                    across = float(np.mean(offsets))
+                    if abs(across) < 0.009 or n_try >= 2:  # the strip runs through it: centred across
+                        centre = centre + across * x_dir
+                        break
+                    centre = centre + math.copysign(0.012, across) * x_dir  # off to one side: go there
+                    shifts[n_try + 1 : n_try + 2] = [math.copysign(0.01, across)]
+                elif found:
+                    break
+        yield from self._rise(top + 0.04 + TIP_BELOW_TCP)
+        fit = fit_footprint(touches, tuple(centre), supports)
+        return self._refined(h, fit, centre, top - z0, len(touches) + 2)
+
+    def _straddle(
+        self, centre: np.ndarray, yaw: float, z_probe: float, top: float, known: list[Touch]
+    ) -> Iterator[_Move | _Grip]:
+        """Down to the probe height around centre, then a slide each way; the touches found."""
+        p = self.params
+        guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
+        assert self._robot is not None
+        above = top + 0.02 + TIP_BELOW_TCP
+        if self._tcp(self._robot.sense())[2, 3] > above + 0.01:  # down to just above the top, quickly
+            yield from self._line_to(np.array([*centre, above]), p.rise_speed_m_s, "down", guard)
+        yield from self._line_to(
+            np.array([*centre, z_probe]), p.descend_speed_m_s, "descend", guard, taxel_n=p.taxel_force_n
+        )
+        if self._result is not None and self._result.touched:  # brushed something going down
+            yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
+            return []
+        found = []
+        for sign in (1.0, -1.0):
+            touch = yield from self._slide(centre, yaw, sign, z_probe, [*known, *found])
+            if touch is not None:
+                found.append(touch)
+        return found
+
+    def _fingers_clear(
+        self, touches: list[Touch], supports: list[Support], centre: np.ndarray, yaw: float
+    ) -> bool:
+        """Whether fingers opened around centre along yaw stay clear of the outline felt so far.
+
+        The outline is what fits the touches so far, grown by the fit's doubt; with too few
+        touches for a fit, the widest object of the size class around the centre.
+        """
+        p = self.params
+        assert self._robot is not None
+        w = np.array([math.cos(yaw), math.sin(yaw)])
+        half = self._robot.sense().gripper_width / 2
+        fit = fit_footprint(touches, tuple(centre), supports)
+        if fit is None:
+            reach = p.max_half_width * math.sqrt(2)
+            offset = 0.0
+        else:
+            c = np.array(fit.center)
+            if fit.shape == "cylinder":
+                reach = fit.size[0] / 2
+            else:
+                a, b = fit.size[0] / 2, fit.size[1] / 2
+                rel = yaw - fit.yaw
+                reach = a * abs(math.cos(rel)) + b * abs(math.sin(rel))
+            reach += 2 * fit.rms + 0.004
+            offset = float((c - centre) @ w)
+        return reach + abs(offset) + 0.008 < half
+
+    def _refined(
+        self, h: Hypothesis, fit: FootprintFit | None, centre: np.ndarray, height: float, n: int
+    ) -> Hypothesis:
+        if fit is None:  # too few touches for a shape: the near side and the top pin it down
+            return h.with_(
+                position=(float(centre[0]), float(centre[1])),
+                height=float(height),
+                localized=True,
+                probes=n,
+                confidence=max(h.confidence, 0.6),
+                uncertainty=(0.02, 0.02),
+            )
+        spread = 2 * fit.rms + 0.002
+        return h.with_(
+            position=fit.center,
+            size=fit.size,
+            yaw=fit.yaw,
+            height=float(height),
+            shape=fit.shape,
+            localized=True,
+            probes=n,
+            confidence=float(min(1.0, 0.7 + 0.03 * n)),
+            uncertainty=(spread, spread),
+        )
+
+    # -- soft probes with the cane tip -----------------------------------------------------------
+    def _near_side(self, h: Hypothesis) -> Iterator[_Move | _Grip]:
+        """Extend the cane tip along the line through h until pad 8 meets it.
+
+        Returns (line direction u, the near side's offset along u, the pan), or None.
+        """
+        p = self.params
+        c = np.array(h.position, dtype=float)
+        r = float(np.linalg.norm(c))
+        unc = max(h.uncertainty) + 0.01
+        for lateral in (PAD8_LATERAL, PAD8_LATERAL - 0.06, PAD8_LATERAL + 0.06):
+            if self._over_budget() or r <= lateral:
+                break
+            arm = math.atan2(c[1], c[0]) - math.asin(lateral / r)
+            u = np.array([math.cos(arm), math.sin(arm)])
+            along = float(c @ u)
+            start = max(0.3, along - unc - p.max_half_width - PAD8_RADIUS - 0.02)
+            end = min(1.15, along + unc + 0.02)
+            pan = pan_for(arm)
+            landed = yield from self._tip_land(ArmShape("tip", start, p.tip_wrist_z), pan)
+            if not landed:
+                continue
+            reaches = np.arange(start, end, 0.01)
+            path = np.array([ArmShape("tip", R, p.tip_wrist_z).pose(pan) for R in [*reaches, end]])
+            yield _Move("extend", path, p.pad_speed_m_s, GuardSpec(ALL_PADS), tool=False)
+            result = self._result
+            assert result is not None
+            if result.touched and result.reason.startswith(f"pad {PAD8} "):
+                pad = pad_poses(result.snap.q, self._base())[PAD8]
+                s_in = (
+                    float(pad[:2, 3] @ u) + PAD8_RADIUS - result.speed * (PAD_DELAY_S + self._stop_time() / 2)
+                )
+                retreat = ArmShape("tip", max(0.3, s_in - PAD8_RADIUS - 0.03), p.tip_wrist_z).pose(pan)
+                yield _Move(
+                    "back off", np.array([self._robot_q(), retreat]), p.pad_speed_m_s * 2, None, tool=False
+                )
+                return u, s_in, pan
+            yield from self._tip_rise(pan)
+        return None
+
+    def _top(self, h: Hypothesis, u: np.ndarray, s_in: float, pan: float) -> Iterator[_Move | _Grip]:
+        """Lower pad 8 onto the top just beyond the near side; the top's z, or None."""
+        p = self.params
+        shape = ArmShape("tip", s_in + p.min_half_width, p.tip_wrist_z)
+        yield from self._tip_rise(pan)
+        hover = self._tip_hover(shape).pose(pan)
+        if not (yield from self._joints_to(hover, "over")):
+            return None
+        low = shape.pose(pan)
+        yield _Move(
+            "lower", np.array([self._robot_q(), low]), p.lower_speed_m_s, GuardSpec(ALL_PADS), tool=False
+        )
+        result = self._result
+        assert result is not None
+        top = None
+        if result.touched and result.reason.startswith(f"pad {PAD8} "):
+            pad = pad_poses(result.snap.q, self._base())[PAD8]
+            top = float(pad[2, 3]) - PAD8_RADIUS + result.speed * TOP_DELAY_S
+        yield from self._tip_rise(pan)
+        return top
+
+    def _tip_land(self, shape: ArmShape, pan: float) -> Iterator[_Move | _Grip]:
+        """Over the tip shape's hover twin at pan, then lower into it; False if it landed on something."""
+        hover = self._tip_hover(shape).pose(pan)
+        if not (yield from self._joints_to(hover, "over")):
+            return False
+        low = shape.pose(pan)
+        guard = GuardSpec(ALL_PADS)
+        yield _Move("lower", np.array([self._robot_q(), low]), self.params.lower_speed_m_s, guard, tool=False)
+        assert self._result is not None
+        if self._result.touched:
+            yield from self._tip_rise(pan)
+            return False
+        return True
+
+    def _tip_rise(self, pan: float) -> Iterator[_Move | _Grip]:
+        """Straight up from a cane-tip pose into its hover twin (the reach kept)."""
+        q = self._robot_q()
+        shape = self._tip_at(q)
+        if shape is None:
+            return
+        up = self._tip_hover(shape).pose(pan)
+        yield _Move("rise", np.array([q, up]), self.params.rise_speed_m_s, None, tool=False)
+
+    def _tip_at(self, q: np.ndarray) -> ArmShape | None:
+        """The cane-tip shape the arm is in (its wrist's reach), or None if it is not in one."""
+        if abs(q[4] + math.pi / 2) > 1e-3 or link_poses(q)["flange"][2, 2] < 0.9:
+            return None
+        wrist = link_poses(q)["wrist_1_link"][:3, 3]
+        return ArmShape("tip", float(math.hypot(wrist[0], wrist[1])), self.params.tip_wrist_z)
+
+    def _tip_hover(self, shape: ArmShape) -> ArmShape:
+        return hover_shape(shape, self._z_clear - self.workcell.table_height, 0.3)
+
+    # -- gripper probes --------------------------------------------------------------------------
+    def _slide(
+        self, centre: np.ndarray, yaw: float, sign: float, z: float, known: list[Touch]
+    ) -> Iterator[_Move | _Grip]:
+        """Slide along sign * (closing axis) until a finger pad meets the object; the touch, or None.
+
+        Quickly up to where the object could start (the widest of the size class, or a little
+        short of the outline felt so far), then at the probing speed.
+        """
+        p = self.params
+        assert self._robot is not None
+        u = sign * np.array([math.cos(yaw), math.sin(yaw)])
+        width = self._robot.sense().gripper_width
+        guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
+        taxel_n = p.taxel_force_n
+        # The trailing finger's face starts width/2 behind the TCP; the object's side along -u:
+        reach_side = p.max_half_width
+        if len(known) >= 2:
+            pts = np.array([t.point for t in known])
+            reach_side = float(np.max((centre - pts) @ u)) + 0.01
+        free = max(0.0, width / 2 - reach_side - 0.012)
+        if free > 0.005:
+            quick = np.array([*(centre + free * u), z])
+            yield from self._line_to(quick, p.return_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
+            if self._result is not None and self._result.touched:
+                pass  # touched early: handled below as the touch
+        if self._result is None or not self._result.touched or free <= 0.005:
+            end = np.array([*(centre + (width / 2 - 0.005) * u), z])
+            yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
+        result = self._result
+        assert result is not None
+        touch = None
+        if result.touched and result.reason.startswith("taxels"):
+            snap = result.snap
+            tcp = self._tcp(snap)
+            correction = result.speed * (TAXEL_DELAY_S + self._stop_time() / 2)
+            y_tool = tcp[:3, 1]
+            # The finger behind the motion meets the object: the left one (+y) when sliding along -y.
+            finger = (
+                0 if "left" in result.reason else 1 if "right" in result.reason else (0 if sign < 0 else 1)
+            )
+            face = tcp[:3, 3] + (1 if finger == 0 else -1) * y_tool * snap.gripper_width / 2
+            face[:2] -= correction * u
+            across = taxel_offset(snap.taxels[finger])
+            if across is not None:
+                face += across * tcp[:3, 0]
+            touch = Touch(
+                (float(face[0]), float(face[1])), (float(u[0]), float(u[1])), float(face[2]), across
+            )
+            self.bb.touches = [*self.bb.touches, touch]
+        yield from self._line_to(np.array([*centre, z]), p.return_speed_m_s, "back", None, check=False)
+        return touch
+
+    def _move_above(self, xy: np.ndarray, yaw: float) -> Iterator[_Move | _Grip]:
+        """A planned move to point down above xy (fingers above everything known); False if no path."""
+        assert self._robot is not None and self._world is not None
+        yield from self._rise_clear()
+        pose = down_pose((xy[0], xy[1], self._z_clear + FINGER_HANG + 0.02), yaw)
+        snap = self._robot.sense()
+        result = plan_to_pose(
+            self._world, self._robot_q(), pose, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width
+        )
+        if not result.ok or result.path is None:
+            self.feedback_message = f"cannot reach above the hypothesis: {result.reason}"
+            return False
+        guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
+        yield _Move("over", result.path, self.params.approach_speed_m_s, guard, tool=False)
+        yield from self._line_to(pose[:3, 3], self.params.return_speed_m_s, "settle")
+        return True
+
+    def _joints_to(self, q: np.ndarray, what: str) -> Iterator[_Move | _Grip]:
+        """A planned joint move around everything known, from above it all; False if there is no path."""
+        assert self._robot is not None and self._world is not None
+        start = self._robot_q()
+        if np.max(np.abs(start - q)) < 1e-3:
+            return True
+        yield from self._rise_clear()
+        start = self._robot_q()
+        snap = self._robot.sense()
+        result = plan(self._world, start, q, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width)
+        if not result.ok or result.path is None:
+            self.feedback_message = f"no path: {result.reason}"
+            return False
+        guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
+        yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False)
+        return True
+
+    def _rise(self, z_tcp: float) -> Iterator[_Move | _Grip]:
+        assert self._robot is not None
+        tcp = self._tcp(self._robot.sense())
+        if tcp[2, 2] > -0.9:  # not pointing down: a cane-tip pose rises into its hover twin
+            yield from self._tip_rise(float(self._robot_q()[0]))
+            return
+        if z_tcp > tcp[2, 3] + 1e-3:
+            yield from self._line_to(
+                np.array([tcp[0, 3], tcp[1, 3], z_tcp]), self.params.return_speed_m_s, "rise"
+            )
+
+    def _rise_clear(self) -> Iterator[_Move | _Grip]:
+        yield from self._rise(self._z_clear + FINGER_HANG)
+
+    def _turn_to(self, pose: np.ndarray) -> Iterator[_Move | _Grip]:
+        """Move the tool to a pose: pointing down over the same spot, a wrist-3 turn; else a line."""
+        assert self._robot is not None and self._probe_world is not None
+        snap = self._robot.sense()
+        here = self._tcp(snap)
+        q = self._robot_q()
+        if here[2, 2] < -0.99 and np.linalg.norm(here[:3, 3] - pose[:3, 3]) < 0.03:
+            if np.linalg.norm(here[:3, 3] - pose[:3, 3]) > 1e-3:
+                yield from self._line_to(pose[:3, 3], self.params.rise_speed_m_s, "across")
+                q = self._robot_q()
+            turn = math.atan2(pose[1, 1], pose[0, 1]) - math.atan2(here[1, 1], here[0, 1])
+            turn = math.remainder(turn, math.tau)
+            # Pointing down, wrist 3 turns the tool about the vertical through the TCP; the sign
+            # of that turn against the world's depends on the branch: take the one that lands.
+            for sign in (1.0, -1.0):
+                goal = q.copy()
+                goal[5] += sign * turn
+                tool = fk(goal, rm.TOOL_OFFSET, self._base())
+                if (
+                    abs(
+                        math.remainder(
+                            math.atan2(tool[1, 1], tool[0, 1]) - math.atan2(pose[1, 1], pose[0, 1]), math.tau
+                        )
+                    )
+                    < 1e-3
+                ):
+                    guard = GuardSpec(ALL_PADS, wrench_force_n=15.0)
+                    yield _Move("turn", np.array([q, goal]), self.params.rise_speed_m_s, guard, tool=False)
+                    return
+        line = straight_line(
+            self._probe_world, self._robot_q(), pose, keep_orientation=False, gripper_width=snap.gripper_width
+        )
+        if len(line.path) >= 2:
+            yield _Move(
+                "turn", line.path, self.params.return_speed_m_s, GuardSpec(ALL_PADS, wrench_force_n=15.0)
+            )
+
+    def _line_to(
+        self,
+        xyz: np.ndarray,
+        speed: float,
+        what: str,
+        guard: GuardSpec | None = None,
+        check: bool = True,
+        taxel_n: float | None = None,
+    ) -> Iterator[_Move | _Grip]:
+        """A straight tool line to xyz, orientation kept."""
+        assert self._robot is not None and self._probe_world is not None and self._world is not None
+        snap = self._robot.sense()
+        target = self._tcp(snap)
+        target[:3, 3] = xyz
+        world = self._world if check else self._probe_world
+        line = straight_line(world, self._robot_q(), target, gripper_width=snap.gripper_width)
+        if not line.ok and check:
+            line = straight_line(self._probe_world, self._robot_q(), target, gripper_width=snap.gripper_width)
+        if len(line.path) < 2:
+            self._result = _Result(False, f"no line: {line.reason}", snap, speed)
+            return
+        guard = guard if guard is not None else GuardSpec(ALL_PADS, wrench_force_n=15.0)
+        yield _Move(what, line.path, speed, guard, taxel_n=taxel_n)
+
+    def _sync_obstacles(self) -> None:
+        """Every hypothesis as a box the planner keeps clear of."""
+        assert self._world is not None
+        for o in self._world.obstacles:
+            if o.name.startswith("hypothesis "):
+                self._world.remove_obstacle(o.name)
+        z0 = self.workcell.table_height
+        for h in self._hypotheses():
+            box = h.obstacle(self.params.hypothesis_margin_m, self.workcell.max_object_height, z0)
+            self._world.add_obstacle(box.__class__(f"hypothesis {h.name}", box.center, box.size, box.yaw))
+
+    def _base(self) -> np.ndarray:
+        assert self._world is not None
+        return self._world.base_pose
+
+    def _tcp(self, snap: Snapshot) -> np.ndarray:
+        return fk(snap.q, rm.TOOL_OFFSET, self._base())
+
+    def _robot_q(self) -> np.ndarray:
+        assert self._robot is not None
+        return self._robot.commanded_q
+
+    def _stop_time(self) -> float:
+        assert self._robot is not None
+        return self._robot.config.stop_time_s
+
+    # -- the tick --------------------------------------------------------------------------------
+    def _advance(self) -> bool:
+        """Start the next step; False when the plan is done."""
+        assert self._robot is not None and self._steps is not None
+        self._step = next(self._steps, None)
+        if self._step is None:
+            return False
+        robot = self._robot
+        if isinstance(self._step, _Grip):
+            robot.set_gripper(self._step.width)
+            self._grip_since = robot.time
+            self.feedback_message = self._step.what
+            return True
+        step = self._step
+        path = np.vstack([robot.commanded_q, step.path[1:]]) if len(step.path) > 1 else step.path
+        if step.tool:
+            scale = _tool_speed_scale(path, step.speed_m_s, self._base())
+        else:
+            scale = _pad_speed_scale(path, step.speed_m_s)
+        trajectory: JointTrajectory = timed(path, scale)
+        calibration = self.bb.get("calibration") if self.bb.exists("calibration") else None
+        start = robot.sense()
+        guard = make_guard(step.guard, calibration, start) if step.guard else None
+        if step.taxel_n is not None:
+            rest = np.mean(self._taxel_history, axis=0) if len(self._taxel_history) >= 4 else start.taxels
+            guard = _with_taxels(guard, rest, step.taxel_n)
+        self._motion_id = robot.execute(trajectory, guard)
+        self.feedback_message = step.what
+        return True
+
+    def update(self) -> Status:
+        robot = self._robot
+        assert robot is not None
+        snap = robot.sense()
+        probing = isinstance(self._step, _Move) and self._step.taxel_n is not None
+        if not probing and (
+            not self._taxel_history or not np.array_equal(snap.taxels, self._taxel_history[-1])
+        ):
+            self._taxel_history.append(
+                snap.taxels
+            )  # untouched readings: the rest the next probe compares with
+        if self._step is None:
+            return Status.SUCCESS
+        if isinstance(self._step, _Grip):
+            settled = (
+                abs(snap.gripper_width - self._step.width) < 0.003 or robot.time - self._grip_since > 2.0
+            )
+            if not settled:
+                return Status.RUNNING
+            self._result = _Result(False, "", snap, 0.0)
+        else:
+            motion = snap.motion
+            if motion.motion_id != self._motion_id or motion.state is MotionState.MOVING:
+                return Status.RUNNING
+            if motion.state is MotionState.PROTECTIVE_STOP:
+                self.feedback_message = f"protective stop: {motion.reason}"
+                return Status.FAILURE
+            if motion.state is MotionState.GUARD_STOP and np.max(np.abs(snap.qd)) > REST_SPEED:
+                return Status.RUNNING
+            touched = motion.state is MotionState.GUARD_STOP
+            self._result = _Result(touched, motion.reason, snap, self._step.speed_m_s)
+        return Status.RUNNING if self._advance() else Status.SUCCESS
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID and self._robot is not None:
+            self._robot.stop(f"{self.name} cancelled")
+
+
+def window_load(grid: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """Per finger, the largest force over any 3 x 3 block of taxels, above their rest (N).
+
+    A touch spreads over a few neighbouring taxels, the noise over all 78 of them: a block
+    sum keeps most of a touch and a ninth of the noise's spread, so it tells a light touch
+    from noise far better than the pad's total.
+    """
+    excess = np.asarray(grid, dtype=float) - rest
+    padded = np.pad(excess, ((0, 0), (1, 1), (1, 1)))
+    blocks = sum(
+        padded[:, 1 + dr : padded.shape[1] - 1 + dr, 1 + dc : padded.shape[2] - 1 + dc]
+        for dr in (-1, 0, 1)
+        for dc in (-1, 0, 1)
+    )
+    return blocks.reshape(len(excess), -1).max(axis=1)
+
+
+def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard:
+    """Add a finger-pad check to a guard: the strongest 3 x 3 block of taxels over the limit.
+
+    `rest` is the pads' reading untouched, best the mean of several (a single reading's
+    noise would add to the touch's).
+    """
+    rest = np.asarray(rest, dtype=float)
+
+    def check(snap: Snapshot) -> str | None:
+        reason = guard(snap) if guard is not None else None
+        if reason:
+            return reason
+        load = window_load(snap.taxels, rest)
+        hit = [side for side, f in zip(("left", "right"), load, strict=True) if f > limit_n]
+        return f"taxels {'+'.join(hit)} ({load.max():.2f} N)" if hit else None
+
+    return check
+
+
+def _known_world(workcell: Workcell, robot: Robot) -> CollisionModel:
+    z0 = workcell.table_height
+    base = np.eye(4)
+    base[:3, 3] = robot.base_position
+    return CollisionModel(
+        [
+            table_obstacle(workcell.table_center, workcell.table_size, z0),
+            *bin_obstacles(workcell.bin_position, workcell.bin_size, workcell.bin_wall, z0),
+        ],
+        clearance=0.01,
+        base_pose=base,
+    )

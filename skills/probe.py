@@ -1,0 +1,168 @@
+"""Probe geometry: where a fingertip touched, and the footprint that fits the touches.
+
+The gripper probes pointing down with its fingers open around the object: moving
+along the closing axis, the finger behind the motion meets the object's near side
+with its taxel pad. A touch is a point on the object's outline: the finger's pad
+face at the stop, moved across the pad to where the taxels felt it (the pad is
+2.4 cm wide, so the touch is at the object's extreme within that strip, not
+necessarily on the line through the centre).
+
+A footprint is fitted to the outline points: a circle (centre, radius) or a
+rectangle (centre, half sides, yaw), whichever explains them better; a rectangle
+needs clearly better residuals to win (a cylinder is the simpler explanation).
+Touch points scatter by about half a millimetre (stopping and taxel spread).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from robots.taxels import TaxelParams
+
+BOX_RATIO = 0.6  # a rectangle is chosen when its RMS residual is below this fraction of the circle's
+ROUND_RMS_M = 0.0012  # and the circle's is above this (touches scatter by about half a millimetre)
+
+
+def down_pose(xyz: np.ndarray | tuple[float, float, float], closing_yaw: float) -> np.ndarray:
+    """The tool (TCP) pose pointing down, the fingers closing along world yaw `closing_yaw`."""
+    y = np.array([math.cos(closing_yaw), math.sin(closing_yaw), 0.0])
+    z = np.array([0.0, 0.0, -1.0])
+    pose = np.eye(4)
+    pose[:3, 0] = np.cross(y, z)
+    pose[:3, 1] = y
+    pose[:3, 2] = z
+    pose[:3, 3] = xyz
+    return pose
+
+
+def taxel_offset(grid: np.ndarray, params: TaxelParams | None = None, floor_n: float = 0.06) -> float | None:
+    """Where across the pad (along the tool's x axis, m) the finger felt the touch, or None.
+
+    The force-weighted mean column of the taxels above the noise floor, corrected for the
+    spreading kernel, which pulls a touch near the pad's edge towards its middle.
+    """
+    p = params or TaxelParams()
+    forces = np.clip(np.asarray(grid, dtype=float) - floor_n, 0.0, None)
+    total = float(forces.sum())
+    if total <= 1e-9:
+        return None
+    cols = (np.arange(p.cols) + 0.5) / p.cols * p.width - p.width / 2
+    centroid = float((forces.sum(axis=0) * cols).sum() / total)
+    true, seen = _centroid_table(p.cols, p.width, p.spread_m)
+    return float(np.interp(centroid, seen, true))
+
+
+def _centroid_table(cols: int, width: float, spread: float) -> tuple[np.ndarray, np.ndarray]:
+    """The centroid the taxels report for a touch at each position across the pad."""
+    centres = (np.arange(cols) + 0.5) / cols * width - width / 2
+    true = np.linspace(-width / 2, width / 2, 97)
+    weights = np.exp(-((centres[None, :] - true[:, None]) ** 2) / (2 * spread**2))
+    seen = (weights * centres).sum(axis=1) / weights.sum(axis=1)
+    return true, seen
+
+
+@dataclass(frozen=True)
+class Touch:
+    """One probe touch: a point of the object's outline (x, y) and the probe's direction into it."""
+
+    point: tuple[float, float]
+    direction: tuple[float, float]  # unit: the finger moved this way when it met the object
+    height: float  # z of the touch (m)
+    across: float | None = None  # where across the finger pad the taxels felt it (m), if they could tell
+
+
+@dataclass(frozen=True)
+class Support:
+    """A side felt with a flat or long pad: the outline's extreme along -normal lies at offset.
+
+    Every outline point p satisfies p . normal >= offset, with equality at the touch.
+    """
+
+    normal: tuple[float, float]  # unit, pointing into the object
+    offset: float
+
+
+@dataclass(frozen=True)
+class FootprintFit:
+    """A footprint fitted to outline points."""
+
+    shape: str  # "cylinder" or "box"
+    center: tuple[float, float]
+    size: tuple[float, float]  # full extents along its x, y
+    yaw: float
+    rms: float  # residual (m)
+    rms_other: float  # the rejected model's residual (m)
+
+
+def _rect_distance(points: np.ndarray, cx: float, cy: float, ha: float, hb: float, yaw: float) -> np.ndarray:
+    """Signed distance of points to a rectangle's outline (positive outside)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    d = points - (cx, cy)
+    x = np.abs(d[:, 0] * c + d[:, 1] * s) - ha
+    y = np.abs(-d[:, 0] * s + d[:, 1] * c) - hb
+    outside = np.hypot(np.maximum(x, 0.0), np.maximum(y, 0.0))
+    inside = np.minimum(np.maximum(x, y), 0.0)
+    return outside + inside
+
+
+def _rect_support(normal: np.ndarray, cx: float, cy: float, ha: float, hb: float, yaw: float) -> float:
+    """The rectangle's least extent along a direction: min over its outline of p . normal."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    along = abs(normal[0] * c + normal[1] * s)
+    across = abs(-normal[0] * s + normal[1] * c)
+    return float(cx * normal[0] + cy * normal[1] - ha * along - hb * across)
+
+
+def fit_footprint(
+    touches: list[Touch], center_guess: tuple[float, float], supports: list[Support] | None = None
+) -> FootprintFit | None:
+    """The circle or rectangle that best explains the touches and supports (three or more in all)."""
+    supports = supports or []
+    if len(touches) + len(supports) < 3 or len(touches) < 2:
+        return None
+    pts = np.array([t.point for t in touches], dtype=float)
+    normals = np.array([s.normal for s in supports], dtype=float).reshape(-1, 2)
+    offsets = np.array([s.offset for s in supports], dtype=float)
+    guess = np.asarray(center_guess, dtype=float)
+
+    def circle(x: np.ndarray) -> np.ndarray:
+        on = np.hypot(pts[:, 0] - x[0], pts[:, 1] - x[1]) - x[2]
+        side = normals @ x[:2] - abs(x[2]) - offsets
+        return np.concatenate([on, side])
+
+    r0 = float(np.mean(np.linalg.norm(pts - guess, axis=1)))
+    circ = least_squares(circle, (*guess, r0), loss="soft_l1", f_scale=0.003)
+    rms_c = float(np.sqrt(np.mean(circle(circ.x) ** 2)))
+
+    best = None
+    for yaw0 in np.linspace(0.0, math.pi / 2, 7, endpoint=False):
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        rel = pts - guess
+        ha0 = float(np.max(np.abs(rel @ (c, s))))
+        hb0 = float(np.max(np.abs(rel @ (-s, c))))
+
+        def rect(x: np.ndarray) -> np.ndarray:
+            on = _rect_distance(pts, x[0], x[1], abs(x[2]), abs(x[3]), x[4])
+            side = [
+                _rect_support(n, x[0], x[1], abs(x[2]), abs(x[3]), x[4]) - o
+                for n, o in zip(normals, offsets, strict=True)
+            ]
+            return np.concatenate([on, side])
+
+        sol = least_squares(rect, (*guess, ha0, hb0, yaw0), loss="soft_l1", f_scale=0.003)
+        rms = float(np.sqrt(np.mean(rect(sol.x) ** 2)))
+        if best is None or rms < best[0]:
+            best = (rms, sol.x)
+    assert best is not None
+    rms_b, xb = best
+    if rms_b < BOX_RATIO * rms_c and rms_c > ROUND_RMS_M:
+        ha, hb, yaw = abs(xb[2]), abs(xb[3]), math.remainder(xb[4], math.pi)
+        if ha < hb:  # the footprint's x is its longer side
+            ha, hb, yaw = hb, ha, math.remainder(yaw + math.pi / 2, math.pi)
+        return FootprintFit("box", (float(xb[0]), float(xb[1])), (2 * ha, 2 * hb), yaw, rms_b, rms_c)
+    d = 2 * abs(float(circ.x[2]))
+    return FootprintFit("cylinder", (float(circ.x[0]), float(circ.x[1])), (d, d), 0.0, rms_c, rms_b)

@@ -30,6 +30,8 @@ from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
+import py_trees
+from py_trees.common import Access, Status
 from pydantic import BaseModel, ConfigDict, Field
 from sklearn.cluster import DBSCAN, MeanShift
 
@@ -228,3 +230,83 @@ def _describe(
         uncertainty=uncertainty,
         axis=(float(major[0]), float(major[1])),
     )
+
+
+class ClusterContacts(py_trees.behaviour.Behaviour):
+    """Turn the contacts felt so far into hypotheses (the sweep's coverage as negative evidence).
+
+    Reads: `contacts_key` (list[Contact]), `coverage_key` (CoverageMap), and the hypotheses
+    already on `hypotheses_key`: localized ones are kept, and contacts they explain (within
+    `explained_m` of their footprint) are not clustered again.
+    Writes: `hypotheses_key` (list[Hypothesis]), `labels_key` (cluster index per contact, -1 noise).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        params: ClusterParams | None = None,
+        contacts_key: str = "/explore/contacts",
+        coverage_key: str = "/explore/coverage",
+        hypotheses_key: str = "/explore/hypotheses",
+        labels_key: str = "/explore/contact_clusters",
+        table_z: float = 0.0,
+        explained_m: float = 0.03,
+    ) -> None:
+        super().__init__(name)
+        self.params = params or ClusterParams()
+        self.table_z = table_z
+        self.explained_m = explained_m
+        self.bb = self.attach_blackboard_client(name)
+        self.bb.register_key("contacts", Access.READ, remap_to=contacts_key)
+        self.bb.register_key("coverage", Access.READ, remap_to=coverage_key)
+        self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
+        self.bb.register_key("labels", Access.WRITE, remap_to=labels_key)
+
+    def update(self) -> Status:
+        contacts = list(self.bb.get("contacts") or []) if self.bb.exists("contacts") else []
+        known = list(self.bb.get("hypotheses") or []) if self.bb.exists("hypotheses") else []
+        kept = [h for h in known if h.localized]
+        coverage = self.bb.get("coverage") if self.bb.exists("coverage") else None
+        if coverage is None:
+            self.feedback_message = "no coverage map: nothing swept"
+            self.bb.hypotheses, self.bb.labels = kept, [-1] * len(contacts)
+            return Status.SUCCESS
+        cells = np.stack([coverage.x, coverage.y], axis=1)
+        fresh = [
+            i for i, c in enumerate(contacts) if not any(_explains(h, c, self.explained_m) for h in kept)
+        ]
+        hypotheses, assignment = cluster_contacts(
+            [contacts[i] for i in fresh], cells, coverage.free, self.params, self.table_z
+        )
+        used = {h.name for h in kept}
+        renamed = []
+        n = 0
+        for h in hypotheses:
+            while f"h{n}" in used:
+                n += 1
+            renamed.append(h.with_(name=f"h{n}"))
+            used.add(f"h{n}")
+        labels = [-1] * len(contacts)
+        names = [h.name for h in kept] + [h.name for h in renamed]
+        for i, c in enumerate(contacts):
+            for k, h in enumerate(kept):
+                if _explains(h, c, self.explained_m):
+                    labels[i] = k
+        for j, i in enumerate(fresh):
+            if assignment[j] >= 0:
+                labels[i] = len(kept) + assignment[j]
+        self.bb.hypotheses = kept + renamed
+        self.bb.labels = labels
+        listed = ", ".join(names)
+        self.feedback_message = f"{len(renamed)} new from {len(fresh)} contacts, {len(kept)} known: {listed}"
+        return Status.SUCCESS
+
+
+def _explains(h: Hypothesis, contact: Contact, margin: float) -> bool:
+    """Whether a localized hypothesis accounts for a contact: a candidate point on its outline."""
+    pts = contact.candidate_points()[:, :2] - np.asarray(h.position)
+    c, s = math.cos(h.yaw), math.sin(h.yaw)
+    local = np.abs(pts @ np.array([[c, -s], [s, c]]))
+    half = np.asarray(h.size) / 2
+    outside = np.linalg.norm(np.maximum(local - half, 0.0), axis=1)
+    return bool(outside.min() <= margin)

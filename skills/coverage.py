@@ -50,6 +50,7 @@ class CoverageMap:
         xs = np.arange(workcell.region_x[0] + c / 2, workcell.region_x[1], c)
         ys = np.arange(workcell.region_y[0] + c / 2, workcell.region_y[1], c)
         gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        self.nx, self.ny = len(xs), len(ys)
         self.x, self.y = gx.ravel(), gy.ravel()
         self.r = np.hypot(self.x, self.y)
         self.phi = np.arctan2(self.y, self.x)
@@ -197,12 +198,25 @@ class CoverageMap:
         self.tried.setdefault(plan.shape.name, np.zeros(len(self.r), dtype=bool))[plan.cells] = True
 
     def as_dict(self) -> dict:
-        """For the episode record and the plot: the grid and what is covered."""
+        """For the episode record and the plot: the grid, and its covered cells as a hex bit mask."""
+        c = self.params.cell_m
         return {
-            "cell_m": self.params.cell_m,
-            "x": [round(float(v), 4) for v in self.x],
-            "y": [round(float(v), 4) for v in self.y],
-            "covered": [bool(v) for v in self.covered],
-            "explained": [bool(v) for v in self.explained],
+            "cell_m": c,
+            "x0": round(float(self.x.min()), 4),
+            "y0": round(float(self.y.min()), 4),
+            "nx": self.nx,
+            "ny": self.ny,
+            "covered_hex": np.packbits(self.covered).tobytes().hex(),
             "fraction": round(self.fraction_covered(), 4),
         }
+
+
+def covered_cells(coverage: dict) -> np.ndarray:
+    """The covered cell centres (k, 2) of a coverage record written by `CoverageMap.as_dict`."""
+    n = coverage["nx"] * coverage["ny"]
+    bits = np.unpackbits(np.frombuffer(bytes.fromhex(coverage["covered_hex"]), dtype=np.uint8))[:n]
+    ix, iy = np.divmod(np.arange(n), coverage["ny"])
+    xy = np.stack(
+        [coverage["x0"] + ix * coverage["cell_m"], coverage["y0"] + iy * coverage["cell_m"]], axis=1
+    )
+    return xy[bits.astype(bool)]

@@ -175,6 +175,8 @@ def run_episode(
         verdict = episode.judge.evaluate()
         felt = results.get("contacts", [])
         verdict["contacts"] = episode.judge.label_contacts([c.as_dict() for c in felt])
+        believed = [h.as_dict() for h in results.get("hypotheses") or [] if hasattr(h, "as_dict")]
+        verdict["hypotheses"] = episode.judge.match_hypotheses(believed)
         outcome, reason, extra = episode.task.evaluate(verdict, results, status)
         if outcome != "success" and not reason:
             reason = episode.observer.reason() or "tree failed"

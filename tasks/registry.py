@@ -55,4 +55,5 @@ def task_names() -> list[str]:
 def _load_builtin() -> None:
     # Importing a task module registers it.
     import tasks.clear_table
+    import tasks.explore_table
     import tasks.skin_check  # noqa: F401

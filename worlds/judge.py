@@ -12,10 +12,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from worlds.scene import PlacedObject, World
 
 TOPPLE_TILT_DEG = 30.0
+FOUND_M = 0.05  # a hypothesis this close to an object's centre stands for it
 
 
 @dataclass
@@ -139,3 +141,66 @@ class Judge:
             "broken": sum(r["broken"] for r in reports),
             "max_moved_m": max((r["max_moved_m"] for r in reports), default=0.0),
         }
+
+    def match_hypotheses(self, hypotheses: list[dict], found_m: float = FOUND_M) -> dict:
+        """Which hypothesis stands for which true object, and how far off it is.
+
+        One hypothesis per object at most, the nearest pairs first (an optimal assignment on
+        centre distance); a pair counts when its centres are within `found_m`. A hypothesis is a
+        dict with "name", "position" (x, y), "size" (along its own x, y), "yaw_deg", "height" and
+        "shape", as `Hypothesis.as_dict` writes it.
+
+        Returns per object: the hypothesis, position error (m), footprint size error (mean
+        relative error of the two sides, axes paired by the yaw), yaw error (deg, boxes only,
+        modulo the rectangle's symmetry) and height error (m); and the unmatched hypotheses.
+        """
+        objects = self.world.objects
+        now = []
+        for obj in objects:
+            pos, orn = self._c.getBasePositionAndOrientation(obj.body)
+            now.append((np.array(pos[:2]), self._c.getEulerFromQuaternion(orn)[2]))
+        cost = np.full((len(objects), len(hypotheses)), 1e3)
+        for i, (xy, _) in enumerate(now):
+            for j, h in enumerate(hypotheses):
+                cost[i, j] = float(np.linalg.norm(np.asarray(h["position"][:2], dtype=float) - xy))
+        pairs = {}
+        if cost.size:
+            rows, cols = linear_sum_assignment(cost)
+            pairs = {int(i): int(j) for i, j in zip(rows, cols, strict=True) if cost[i, j] <= found_m}
+        matches = []
+        for i, (obj, (_, yaw)) in enumerate(zip(objects, now, strict=True)):
+            entry: dict = {"object": obj.name, "found": i in pairs}
+            if i in pairs:
+                h = hypotheses[pairs[i]]
+                entry.update(hypothesis=h["name"], position_error_m=round(float(cost[i, pairs[i]]), 4))
+                entry.update(_shape_errors(obj, yaw, h))
+            matches.append(entry)
+        used = set(pairs.values())
+        false_positives = [h["name"] for j, h in enumerate(hypotheses) if j not in used]
+        return {"matches": matches, "false_positives": false_positives}
+
+
+def _shape_errors(obj: PlacedObject, yaw: float, h: dict) -> dict:
+    """Size, yaw and height errors of a hypothesis against the object it stands for."""
+    true = np.asarray(obj.footprint, dtype=float)
+    size = np.asarray(h["size"][:2], dtype=float)
+    out: dict = {}
+    round_object = obj.shape == "cylinder"
+    if round_object:
+        out["size_error"] = round(float(np.mean(np.abs(size - true) / true)), 4)
+    else:
+        h_yaw = math.radians(float(h.get("yaw_deg", 0.0)))
+        best = None
+        for k in range(4):  # the rectangle looks the same turned by 180; by 90 with its sides swapped
+            sides = size if k % 2 == 0 else size[::-1]
+            turn = abs(math.remainder(h_yaw + k * math.pi / 2 - yaw, math.pi))
+            err = float(np.mean(np.abs(sides - true) / true))
+            if best is None or turn < best[0] - 1e-9:
+                best = (turn, err)
+        assert best is not None
+        out["size_error"] = round(best[1], 4)
+        if h.get("shape") == "box":
+            out["yaw_error_deg"] = round(math.degrees(best[0]), 2)
+    if h.get("height") is not None:
+        out["height_error_m"] = round(abs(float(h["height"]) - obj.height), 4)
+    return out

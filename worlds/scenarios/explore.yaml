@@ -30,3 +30,7 @@ world:
       mass: [0.1, 0.2]
       friction: [0.8, 1.0]
 budget: {robot_time_s: 900}
+variants:
+  # The paper's baseline: search with the end-effector alone (the wrist and gripper
+  # sweep the whole table in cane-tip passes, the arm's pads never low).
+  ee_only: {skills: {sweep: {mode: ee_only}}}

@@ -1,0 +1,235 @@
+"""explore_table: find every standing object on the table by touch, and pin each one down.
+
+What it is: the robot, knowing only its workcell, calibrates its skin at rest, sweeps
+the table (the stretched arm as a cane, then cane-tip passes into the shadows the cane
+could not see behind the objects that stopped it; see `skills.sweep`), clusters the
+contacts into object hypotheses (`skills.clustering`), and probes each hypothesis
+(`skills.localize`): wrist pad 8 feels its near side and its top, the fingertip taxels
+its outline from four directions. It ends with a list of hypotheses, each with a
+position, an oriented footprint (size, yaw), a height and a confidence.
+The `ee_only` variant is the paper's baseline: the same, searching with the
+end-effector alone (cane-tip passes over the whole table, no cane).
+
+Randomized: object positions, yaws, sizes, masses and frictions (per the scenario),
+pad baselines, drift and noise.
+
+Success: every object was found (a hypothesis within 5 cm of its centre, the judge's
+matching), none was knocked over or pushed more than 2 cm, and the tree finished. The
+report has, per object, the position, size, yaw and height errors of its hypothesis,
+the hypotheses that match nothing (false positives), the robot time of each phase,
+and what the top-view plot needs (`tasks.plots.plot_contacts`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, Status
+
+from skills.calibrate import CalibrateSkin
+from skills.clustering import ClusterContacts, ClusterParams
+from skills.localize import LocalizeHypotheses, LocalizeParams
+from skills.sim_timeout import SimTimeout
+from skills.sweep import SweepTable
+from skills.sweep_plan import SweepParams
+from skills.workcell import Workcell
+from tasks.params import skill_params
+from tasks.registry import Task, register
+from worlds.scenario import Scenario
+
+NAMESPACE = "/explore_table"
+KEYS = {
+    "contacts_key": f"{NAMESPACE}/contacts",
+    "coverage_key": f"{NAMESPACE}/coverage",
+    "hypotheses_key": f"{NAMESPACE}/hypotheses",
+    "labels_key": f"{NAMESPACE}/contact_clusters",
+    "touches_key": f"{NAMESPACE}/probe_touches",
+    "rejected_key": f"{NAMESPACE}/rejected",
+    "phases_key": f"{NAMESPACE}/phases",
+    "workcell_key": f"{NAMESPACE}/workcell",
+}
+MAX_PUSH_M = 0.02  # exploring must not push an object further than this
+SWEEP_SHARE, LOCALIZE_SHARE = 0.45, 0.5  # of the episode's robot-time budget
+
+
+class NoteWorkcell(py_trees.behaviour.Behaviour):
+    """Write the workcell the robot knows to the blackboard (for the report and the plot)."""
+
+    def __init__(self, workcell: Workcell, key: str) -> None:
+        super().__init__("Note Workcell")
+        self.workcell = workcell
+        self.bb = self.attach_blackboard_client(self.name)
+        self.bb.register_key("workcell", Access.WRITE, remap_to=key)
+
+    def update(self) -> Status:
+        w = self.workcell
+        self.bb.workcell = {
+            "table_center": list(w.table_center),
+            "table_size": list(w.table_size),
+            "table_height": w.table_height,
+            "region_x": list(w.region_x),
+            "region_y": list(w.region_y),
+            "bin_position": list(w.bin_position),
+            "bin_size": list(w.bin_size),
+        }
+        self.feedback_message = "noted"
+        return Status.SUCCESS
+
+
+class PhaseClock(py_trees.decorators.Decorator):
+    """Run the child and note the robot time it took under `phases_key` (name -> seconds)."""
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, phases_key: str) -> None:
+        super().__init__(name=name, child=child)
+        self.bb = self.attach_blackboard_client(name)
+        self.bb.register_key("phases", Access.WRITE, remap_to=phases_key)
+        self._robot = None
+        self._start = 0.0
+
+    def setup(self, **kwargs) -> None:
+        self._robot = kwargs["robot"]
+
+    def initialise(self) -> None:
+        assert self._robot is not None
+        self._start = self._robot.time
+
+    def update(self) -> Status:
+        status = self.decorated.status
+        self.feedback_message = self.decorated.feedback_message
+        if status in (Status.SUCCESS, Status.FAILURE):
+            assert self._robot is not None
+            phases = dict(self.bb.get("phases") or {}) if self.bb.exists("phases") else {}
+            phases[self.name] = round(self._robot.time - self._start, 2)
+            self.bb.phases = phases
+        return status
+
+
+def explore_subtree(
+    scenario: Scenario, workcell: Workcell, hypotheses_key: str | None = None, keys: dict | None = None
+) -> py_trees.behaviour.Behaviour:
+    """Sweep, cluster and localize: contacts -> localized hypotheses on `hypotheses_key`.
+
+    What clear_table (or any task) plugs in to find the objects; the skin must already be
+    calibrated. Sim-time budgets are shares of the scenario's robot-time budget.
+    """
+    k = dict(KEYS if keys is None else keys)
+    if hypotheses_key is not None:
+        k["hypotheses_key"] = hypotheses_key
+    budget = scenario.budget.robot_time_s
+    sweep_params = skill_params(scenario, "sweep", SweepParams)
+    cluster_params = skill_params(scenario, "cluster", ClusterParams)
+    localize_params = skill_params(scenario, "localize", LocalizeParams)
+    sweep = SweepTable(
+        "Sweep Table", workcell, sweep_params, contacts_key=k["contacts_key"], coverage_key=k["coverage_key"]
+    )
+    cluster = ClusterContacts(
+        "Cluster Contacts",
+        cluster_params,
+        contacts_key=k["contacts_key"],
+        coverage_key=k["coverage_key"],
+        hypotheses_key=k["hypotheses_key"],
+        labels_key=k["labels_key"],
+        table_z=workcell.table_height,
+    )
+    localize = LocalizeHypotheses(
+        "Localize Hypotheses",
+        workcell,
+        localize_params,
+        hypotheses_key=k["hypotheses_key"],
+        touches_key=k["touches_key"],
+        rejected_key=k["rejected_key"],
+    )
+    return py_trees.composites.Sequence(
+        "Explore",
+        memory=True,
+        children=[
+            PhaseClock("sweep", SimTimeout("Sweep Budget", sweep, budget * SWEEP_SHARE), k["phases_key"]),
+            cluster,
+            PhaseClock(
+                "localize", SimTimeout("Localize Budget", localize, budget * LOCALIZE_SHARE), k["phases_key"]
+            ),
+        ],
+    )
+
+
+def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviour:
+    return py_trees.composites.Sequence(
+        "Explore Table",
+        memory=True,
+        children=[
+            NoteWorkcell(workcell, KEYS["workcell_key"]),
+            CalibrateSkin(),
+            explore_subtree(scenario, workcell),
+        ],
+    )
+
+
+def evaluate(
+    verdict: dict[str, Any], results: dict[str, Any], status: Status
+) -> tuple[str, str, dict[str, Any]]:
+    """The judge's matching of hypotheses to objects, per object, plus what the plot needs."""
+    hypotheses = [h.as_dict() for h in results.get("hypotheses") or []]
+    matching = verdict.get("hypotheses") or {"matches": [], "false_positives": []}
+    labels = results.get("contact_clusters") or []
+    contacts = verdict.get("contacts", [])
+    names = [h["name"] for h in hypotheses]
+    for i, contact in enumerate(contacts):
+        k = labels[i] if i < len(labels) else -1
+        contact["cluster"] = int(k)
+        contact["hypothesis"] = names[k] if 0 <= k < len(names) else None
+    objects = verdict["objects"]
+    by_name = {m["object"]: m for m in matching["matches"]}
+    for obj in objects:
+        obj["match"] = by_name.get(obj["name"], {"found": False})
+    found = [o["name"] for o in objects if o["match"].get("found")]
+    missed = [o["name"] for o in objects if not o["match"].get("found")]
+    toppled = [o["name"] for o in objects if o["toppled"]]
+    pushed = [o["name"] for o in objects if o["max_moved_m"] > MAX_PUSH_M]
+    coverage = results.get("coverage")
+    touches = results.get("probe_touches") or []
+    errors = {
+        key: [m[key] for m in matching["matches"] if m.get("found") and key in m]
+        for key in ("position_error_m", "size_error", "yaw_error_deg", "height_error_m")
+    }
+    extra = {
+        "objects": objects,
+        "found": found,
+        "missed": missed,
+        "false_positives": matching["false_positives"],
+        "hypotheses": hypotheses,
+        "rejected": list(results.get("rejected") or []),
+        "n_contacts": len(contacts),
+        "contacts": contacts,
+        "probe_touches": [[round(t.point[0], 4), round(t.point[1], 4)] for t in touches],
+        "coverage": coverage.as_dict() if coverage is not None else None,
+        "workcell": results.get("workcell"),
+        "phases_s": results.get("phases") or {},
+        "explore": {
+            "found": len(found),
+            "objects": len(objects),
+            "false_positives": len(matching["false_positives"]),
+            **{f"{k}_median": (round(float(np.median(v)), 4) if v else None) for k, v in errors.items()},
+        },
+    }
+    if status != Status.SUCCESS:
+        return "failure", "", extra
+    if toppled:
+        return "failure", f"toppled: {', '.join(toppled)}", extra
+    if pushed:
+        return "failure", f"pushed more than {MAX_PUSH_M * 100:.0f} cm: {', '.join(pushed)}", extra
+    if missed:
+        return "failure", f"not found: {', '.join(missed)}", extra
+    return "success", "", extra
+
+
+register(
+    Task(
+        name="explore_table",
+        description="sweep, cluster, localize by touch; success when every object is found gently",
+        build=build,
+        evaluate=evaluate,
+        namespace=NAMESPACE,
+    )
+)

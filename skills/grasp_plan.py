@@ -189,9 +189,9 @@ class GraspParams(BaseModel):
     """Haptic grasp: how far the commanded width leads the fingers once near the object."""
     touch_n: float = Field(0.5, gt=0.0)
     """Force on a finger pad (above its rest reading) that counts as a touch."""
-    hold_force_n: tuple[float, float] = (4.0, 8.0)
+    hold_force_n: tuple[float, float] = (3.0, 6.0)
     """The safe band of the weaker finger's force (N)."""
-    excessive_force_n: float = Field(11.0, gt=0.0)
+    excessive_force_n: float = Field(9.0, gt=0.0)
     """Above this on either finger the grasp is excessive (below any fragile object's break force)."""
     width_step_m: float = Field(0.00005, gt=0.0)
     """Force regulation: the commanded width moves by this much per control period."""

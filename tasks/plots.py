@@ -46,9 +46,10 @@ def _coverage(ax, coverage: dict[str, Any]) -> None:
         origin="lower",
         extent=extent,
         cmap="Greens",
-        alpha=0.25,
+        alpha=0.4,
         vmin=0,
         vmax=1.5,
+        zorder=1.5,  # above the table, below the contacts
     )
 
 

@@ -103,14 +103,25 @@ class CoverageMap:
     def landing_clear(
         self, shape: ArmShape, pan: float, points: np.ndarray, distance: float, max_height: float
     ) -> bool:
-        """Whether the shape lowered at `pan` keeps every pad that may touch `distance` from the points."""
+        """Whether the shape lowered at `pan` keeps its pads `distance` clear of objects felt.
+
+        `points` (k, 3): where objects stand, z their top above the table (inf where unknown);
+        a pad whose bottom stays above a top by `distance` may pass over it.
+        """
         if len(points) == 0:
             return True
-        fp = footprint(shape, max_height, 0.0, self.pads, inset=False)
-        angle = fp.phi + heading(pan)
+        return self._clear(
+            footprint(shape, max_height, 0.0, self.pads, inset=False), heading(pan), points, distance
+        )
+
+    @staticmethod
+    def _clear(fp, head: float, points: np.ndarray, distance: float) -> bool:
+        angle = fp.phi + head
         discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
-        gaps = np.linalg.norm(discs[:, None, :] - np.asarray(points)[None, :, :2], axis=2) - fp.width[:, None]
-        return bool(gaps.min() >= distance)
+        pts = np.asarray(points, dtype=float)
+        gaps = np.linalg.norm(discs[:, None, :] - pts[None, :, :2], axis=2) - fp.width[:, None]
+        under = fp.bottom[:, None] < pts[None, :, 2] + distance
+        return bool(not np.any((gaps < distance) & under))
 
     def safe_intervals(
         self,
@@ -137,13 +148,7 @@ class CoverageMap:
         mid = footprint(shape, max_height, 0.0, self.pads, inset=False, above=p.min_object_height)
         if len(mid.rho) == 0:
             return [(heading_from, heading_to)]
-        rho, phi, width = mid.rho, mid.phi, mid.width
-        xy = np.asarray(points)[:, :2]
-        safe = []
-        for h in headings:
-            discs = np.stack([rho * np.cos(phi + h), rho * np.sin(phi + h)], axis=1)
-            gaps = np.linalg.norm(discs[:, None, :] - xy[None, :, :], axis=2) - width[:, None]
-            safe.append(bool(gaps.min() >= distance))
+        safe = [self._clear(mid, h, points, distance) for h in headings]
         intervals: list[tuple[float, float]] = []
         start = None
         for k, (h, ok) in enumerate(zip(headings, safe, strict=True)):
@@ -155,6 +160,15 @@ class CoverageMap:
         if start is not None:
             intervals.append((start, headings[-1]))
         return [(a, b) for a, b in intervals if abs(b - a) >= math.radians(2.0)]
+
+    def explain_footprint(
+        self, position: tuple[float, float], size: tuple[float, float], yaw: float, grow: float
+    ) -> None:
+        """Cells inside a known object's footprint (grown) are its own: nothing else stands there."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx, dy = self.x - position[0], self.y - position[1]
+        along, across = np.abs(dx * c + dy * s), np.abs(-dx * s + dy * c)
+        self.explained |= (along <= size[0] / 2 + grow) & (across <= size[1] / 2 + grow)
 
     # -- what is left ----------------------------------------------------------------------------
     @property

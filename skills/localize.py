@@ -50,7 +50,7 @@ from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import bin_obstacles, table_obstacle
 from skills.motion.planner import plan, plan_to_pose
-from skills.motion.timing import JointTrajectory, time_path
+from skills.motion.timing import JointTrajectory
 from skills.move import REST_SPEED
 from skills.probe import FootprintFit, Support, Touch, down_pose, fit_footprint, taxel_offset
 from skills.sweep import speed_scale, timed
@@ -65,7 +65,11 @@ TOP_DELAY_S = 0.03  # a pad lowered onto a top: its delay less what the soft she
 PAD8 = 8
 PAD8_LATERAL = rm.MODEL.pads[PAD8].shape.xyz[2]  # pad 8's centre along the wrist axis (m)
 PAD8_RADIUS = rm.MODEL.pads[PAD8].shape.size[0]
+PAD9_LATERAL = 0.174  # pad 9's axis beside the arm's line in the cane-tip shape (m)
+PAD9_RADIUS = rm.MODEL.pads[9].shape.size[0]
+PAD7_RIGHT = 0.045 - rm.MODEL.pads[7].shape.size[0]  # the forearm pad's right side beside the arm's line
 ALL_PADS = tuple(range(11))
+_DEBUG = __import__("os").environ.get("LOCALIZE_DEBUG") == "1"
 
 
 class LocalizeParams(BaseModel):
@@ -82,6 +86,7 @@ class LocalizeParams(BaseModel):
     lower_speed_m_s: float = Field(0.15, gt=0.0)  # a soft pad onto a top (pressing down tips nothing)
     descend_speed_m_s: float = Field(0.12, gt=0.0)  # fingertips down beside a known object
     probe_speed_m_s: float = Field(0.04, gt=0.0)  # a finger pad towards a side (slower tips light ones)
+    approach_probe_speed_m_s: float = Field(0.08, gt=0.0)  # up to 2 cm short of where a side may be
     return_speed_m_s: float = Field(0.2, gt=0.0)
     rise_speed_m_s: float = Field(0.3, gt=0.0)  # away from what was touched
     taxel_force_n: float = Field(0.22, gt=0.0)  # on the strongest 3 x 3 block of taxels
@@ -125,21 +130,49 @@ class _Result:
 
 
 def _tool_speed_scale(path: np.ndarray, speed_m_s: float, base: np.ndarray) -> float:
-    """The `timed` scale at which the tool (and the flange) cruise at about speed_m_s."""
-    full = time_path(path, speed_scale=1.0)
-    if full.duration <= 0.0:
-        return 1.0
-    times = np.linspace(0.0, full.duration, 40)
-    qs, _ = full.sample_many(times)
-    tips = np.array([fk(q, rm.TOOL_OFFSET, base)[:3, 3] for q in qs])
-    flange = np.array([fk(q, 0.0, base)[:3, 3] for q in qs])
-    dt = times[1] - times[0]
-    peak = max(
-        float(np.max(np.linalg.norm(np.diff(tips, axis=0), axis=1))) / dt,
-        float(np.max(np.linalg.norm(np.diff(flange, axis=0), axis=1))) / dt,
-        1e-6,
-    )
-    return float(min(1.0, max(1e-3, speed_m_s / peak)))
+    """The `timed` scale at which the tool and the flange cruise at no more than speed_m_s.
+
+    Geometric: at scale 1 the limiting joint of each piece runs at its top speed, and the
+    tool moves in proportion; the fastest piece sets the scale.
+    """
+    vmax = np.array(rm.MAX_VELOCITY)
+    fastest = 1e-9
+    for a, b in itertools.pairwise(path):
+        for s0, s1 in ((0.0, 0.5), (0.5, 1.0)):
+            qa, qb = a + s0 * (b - a), a + s1 * (b - a)
+            t = float(np.max(np.abs(qb - qa) / vmax))
+            if t <= 0.0:
+                continue
+            for offset in (rm.TOOL_OFFSET, 0.0):
+                d = np.linalg.norm(fk(qb, offset, base)[:3, 3] - fk(qa, offset, base)[:3, 3])
+                fastest = max(fastest, float(d) / t)
+    return float(min(1.0, max(1e-3, speed_m_s / fastest)))
+
+
+def _decimate(path: np.ndarray, base: np.ndarray, tol_m: float = 0.002) -> np.ndarray:
+    """Fewer waypoints for a straight tool line: the joint-space chord between kept waypoints
+    keeps the tool within tol_m of the line (every waypoint would make the timing stop and go)."""
+    if len(path) <= 2:
+        return path
+    tips = np.array([fk(q, rm.TOOL_OFFSET, base)[:3, 3] for q in path])
+    kept = [0]
+    for j in range(2, len(path)):
+        a, b = tips[kept[-1]], tips[j]
+        ab = b - a
+        t = np.clip(((tips[kept[-1] + 1 : j] - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+        off = np.linalg.norm(tips[kept[-1] + 1 : j] - (a + t[:, None] * ab), axis=1)
+        chord = np.array(
+            [
+                fk(path[kept[-1]] + s * (path[j] - path[kept[-1]]), rm.TOOL_OFFSET, base)[:3, 3]
+                for s in (0.25, 0.5, 0.75)
+            ]
+        )
+        tc = np.clip(((chord - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+        off_chord = np.linalg.norm(chord - (a + tc[:, None] * ab), axis=1)
+        if max(off.max(initial=0.0), off_chord.max()) > tol_m:
+            kept.append(j - 1)
+    kept.append(len(path) - 1)
+    return path[kept]
 
 
 def _pad_speed_scale(path: np.ndarray, speed_m_s: float) -> float:
@@ -213,7 +246,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         return list(self.bb.get("hypotheses") or []) if self.bb.exists("hypotheses") else []
 
     def _plan(self) -> Iterator[_Move | _Grip]:
-        names = [h.name for h in self._hypotheses() if not h.localized]
+        # Nearest the base first: each one probed clears the way to those behind it.
+        todo = sorted(
+            (h for h in self._hypotheses() if not h.localized), key=lambda h: math.hypot(*h.position)
+        )
+        names = [h.name for h in todo]
         for name in names:
             current = next((h for h in self._hypotheses() if h.name == name), None)
             if current is None:
@@ -241,14 +278,24 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         p = self.params
         z0 = self.workcell.table_height
         near = yield from self._near_side(h)
+        if near == "blocked":  # keep what the sweep believed; the planner keeps clear of it
+            return h
         if near is None:
             yield from self._rise_clear()
             return None
         u, s_in, pan = near
-        top = yield from self._top(h, u, s_in, pan)
         supports = [Support((float(u[0]), float(u[1])), s_in)]
         v = np.array([-u[1], u[0]])
-        centre = (s_in + p.max_half_width) * u + float(np.dot(h.position, v)) * v
+        guess = (s_in + self._mid_half()) * u + float(np.dot(h.position, v)) * v
+        # Its two sides across the line, with wrist pads 9 and 7 turning the base gently.
+        for turn in (1.0, -1.0):
+            side = yield from self._side(u, s_in, guess, turn)
+            if side is not None:
+                supports.append(side)
+                guess = _centre_from(supports, guess, self._mid_half())
+        across = float(guess @ v)
+        top = yield from self._top(h, u, s_in, pan)
+        centre = (s_in + p.max_half_width) * u + across * v
         if top is None:  # nothing under the pad: too low to feel from above, or not there
             return h.with_(
                 position=(float(centre[0]), float(centre[1])), localized=True, confidence=0.3, probes=1
@@ -277,7 +324,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     continue  # the outline so far might reach under a finger: not this direction
                 yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
                 yield from self._turn_to(down_pose((centre[0], centre[1], top + 0.02 + TIP_BELOW_TCP), yaw))
-            shifts = [0.0, 0.025, -0.05, 0.075, -0.1] if k == 0 else [0.0]
+            shifts = [0.0, 0.02, -0.04] if k == 0 else [0.0]
             for n_try, shift in enumerate(shifts):
                 if self._over_budget():
                     break
@@ -287,7 +334,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     yield from self._line_to(
                         np.array([*centre, top + 0.02 + TIP_BELOW_TCP]), p.return_speed_m_s, "across"
                     )
-                found = yield from self._straddle(centre, yaw, z_probe, top, touches)
+                # Along the line the centre is a guess towards the far side: slide past it.
+                found = yield from self._straddle(
+                    centre, yaw, z_probe, top, touches, 0.02 if k == 0 else -0.005
+                )
                 touches += found
                 if len(found) == 2:  # re-centre along this direction
                     mid = 0.5 * (np.dot(found[0].point, w) + np.dot(found[1].point, w))
@@ -304,10 +354,30 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     break
         yield from self._rise(top + 0.04 + TIP_BELOW_TCP)
         fit = fit_footprint(touches, tuple(centre), supports)
+        if _DEBUG:
+            print(
+                "PROBED",
+                h.name,
+                "supports",
+                [(tuple(np.round(x.normal, 3)), round(x.offset, 4)) for x in supports],
+            )
+            print(
+                "PROBED",
+                h.name,
+                "touches",
+                [(tuple(np.round(t.point, 4)), tuple(np.round(t.direction, 2))) for t in touches],
+            )
+            print("PROBED", h.name, "fit", fit)
         return self._refined(h, fit, centre, top - z0, len(touches) + 2)
 
     def _straddle(
-        self, centre: np.ndarray, yaw: float, z_probe: float, top: float, known: list[Touch]
+        self,
+        centre: np.ndarray,
+        yaw: float,
+        z_probe: float,
+        top: float,
+        known: list[Touch],
+        beyond: float = -0.005,
     ) -> Iterator[_Move | _Grip]:
         """Down to the probe height around centre, then a slide each way; the touches found."""
         p = self.params
@@ -324,7 +394,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return []
         found = []
         for sign in (1.0, -1.0):
-            touch = yield from self._slide(centre, yaw, sign, z_probe, [*known, *found])
+            touch = yield from self._slide(centre, yaw, sign, z_probe, [*known, *found], beyond)
             if touch is not None:
                 found.append(touch)
         return found
@@ -342,7 +412,13 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         w = np.array([math.cos(yaw), math.sin(yaw)])
         half = self._robot.sense().gripper_width / 2
         fit = fit_footprint(touches, tuple(centre), supports)
-        if fit is None:
+        if fit is None and len(supports) >= 3:  # a disc touching the sides felt with the pads
+            normals = np.array([x.normal for x in supports])
+            a = np.hstack([normals, -np.ones((len(supports), 1))])
+            sol, *_ = np.linalg.lstsq(a, np.array([x.offset for x in supports]), rcond=None)
+            reach = float(sol[2]) * math.sqrt(2) + 0.006  # a box as wide would reach this far
+            offset = float((sol[:2] - centre) @ w)
+        elif fit is None:
             reach = p.max_half_width * math.sqrt(2)
             offset = 0.0
         else:
@@ -392,14 +468,27 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         c = np.array(h.position, dtype=float)
         r = float(np.linalg.norm(c))
         unc = max(h.uncertainty) + 0.01
-        for lateral in (PAD8_LATERAL, PAD8_LATERAL - 0.06, PAD8_LATERAL + 0.06):
-            if self._over_budget() or r <= lateral:
-                break
+        lines = []
+        for lateral in (PAD8_LATERAL, 0.06, 0.16, 0.035, 0.185):
+            if r <= lateral:
+                continue
             arm = math.atan2(c[1], c[0]) - math.asin(lateral / r)
             u = np.array([math.cos(arm), math.sin(arm)])
             along = float(c @ u)
             start = max(0.3, along - unc - p.max_half_width - PAD8_RADIUS - 0.02)
             end = min(1.15, along + unc + 0.02)
+            # The arm must land and extend clear of the other hypotheses (they are in the way).
+            poses = [
+                ArmShape("tip", R, p.tip_wrist_z).pose(pan_for(arm)) for R in np.arange(start, along, 0.02)
+            ]
+            lines.append((self._crowding(poses, h.name), lateral, arm, u, along, start, end))
+        lines.sort(key=lambda line: line[0] > 0)  # the clear ones first, in order of preference
+        if not lines or lines[0][0] > 0:
+            self.feedback_message = f"{h.name}: other hypotheses stand in the way of every approach"
+            return "blocked"
+        for _crowded, _lateral, arm, u, _along, start, end in lines[:3]:
+            if self._over_budget():
+                break
             pan = pan_for(arm)
             landed = yield from self._tip_land(ArmShape("tip", start, p.tip_wrist_z), pan)
             if not landed:
@@ -421,6 +510,84 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 return u, s_in, pan
             yield from self._tip_rise(pan)
         return None
+
+    def _mid_half(self) -> float:
+        return 0.5 * (self.params.min_half_width + self.params.max_half_width)
+
+    def _side(self, u: np.ndarray, s_in: float, guess: np.ndarray, turn: float) -> Iterator[_Move | _Grip]:
+        """Feel one side of the object across the line u with a small base turn.
+
+        turn +1 (counter-clockwise): wrist pad 9, which lies along the arm 0.17 m to its left,
+        meets the object's right-hand side; -1 (clockwise): the forearm's pad 7 (or pad 8's
+        end cap), at the arm's right, meets its left-hand side. Returns the side as a
+        Support, or None.
+        """
+        p = self.params
+        reach = s_in + (0.09 if turn > 0 else 0.05)
+        shape = ArmShape("tip", reach, p.tip_wrist_z)
+        r = float(np.linalg.norm(guess))
+        phi = math.atan2(guess[1], guess[0])
+        clear = p.max_half_width + 0.03
+        # Where the object's middle sits across the arm: left of pad 9, or right of pad 7.
+        if turn > 0:
+            lateral_start, lateral_end = PAD9_LATERAL + PAD9_RADIUS + clear, PAD9_LATERAL
+        else:
+            lateral_start, lateral_end = PAD7_RIGHT - clear, PAD7_RIGHT + PAD9_RADIUS
+        if abs(lateral_start) >= r or abs(lateral_end) >= r:
+            return None
+        start = phi - math.asin(lateral_start / r)
+        end = phi - math.asin(lateral_end / r)
+        if not (yield from self._tip_land(shape, pan_for(start))):
+            return None
+        steps = np.linspace(start, end, max(2, int(abs(end - start) / 0.02) + 2))
+        path = np.array([shape.pose(pan_for(a)) for a in steps])
+        yield _Move("side", path, p.pad_speed_m_s, GuardSpec(ALL_PADS), tool=False)
+        result = self._result
+        assert result is not None
+        support = None
+        pads = (9,) if turn > 0 else (7, PAD8)
+        felt = _pads_in(result.reason)
+        if result.touched and felt and felt[0] in pads:
+            arm = float(result.snap.q[0]) - math.pi
+            left = np.array([-math.sin(arm), math.cos(arm)])  # the arm's left, in the table plane
+            poses = pad_poses(result.snap.q, self._base())
+            if turn > 0:  # pad 9's left surface line
+                offset, normal = float(poses[9][:2, 3] @ left) + PAD9_RADIUS, left
+            elif felt[0] == 7:  # the forearm pad's right surface line
+                offset, normal = float(poses[7][:2, 3] @ -left) + rm.MODEL.pads[7].shape.size[0], -left
+            else:  # pad 8's right end cap, a flat disc facing right
+                cap = poses[PAD8][:2, 3] - poses[PAD8][:2, 2] * rm.MODEL.pads[PAD8].shape.size[1] / 2
+                offset, normal = float(cap @ -left), -left
+            offset -= result.speed * (PAD_DELAY_S + self._stop_time() / 2)
+            support = Support((float(normal[0]), float(normal[1])), offset)
+            back = shape.pose(float(result.snap.q[0]) - turn * 0.02 / max(r, 0.3))
+            yield _Move("back off", np.array([self._robot_q(), back]), p.pad_speed_m_s * 2, None, tool=False)
+        yield from self._tip_rise(float(self._robot_q()[0]))
+        return support
+
+    def _crowding(self, poses: list[np.ndarray], exclude: str) -> float:
+        """How far the low pads of these poses would reach into the other hypotheses (m; 0: clear)."""
+        others = [x for x in self._hypotheses() if x.name != exclude]
+        if not others or not poses:
+            return 0.0
+        centres = np.array([x.position for x in others])
+        radii = np.array([0.5 * math.hypot(*x.size) + 0.25 * max(x.uncertainty) + 0.01 for x in others])
+        tops = np.array(
+            [x.height if x.height is not None else self.workcell.max_object_height for x in others]
+        )
+        worst = 0.0
+        for q in poses:
+            for pad, T in zip(rm.MODEL.pads, pad_poses(q, self._base()), strict=True):
+                bottom = T[2, 3] - self.workcell.table_height - pad.shape.size[0]
+                if pad.shape.kind != "cylinder" or bottom > min(tops.max(), self._z_clear):
+                    continue
+                half = pad.shape.size[1] / 2
+                for t in (-half, 0.0, half):
+                    point = T[:2, 3] + t * T[:2, 2]
+                    gap = np.linalg.norm(centres - point, axis=1) - radii - pad.shape.size[0]
+                    gap[tops < bottom - 0.01] = np.inf  # this pad passes over that one
+                    worst = max(worst, float(-gap.min()))
+        return worst
 
     def _top(self, h: Hypothesis, u: np.ndarray, s_in: float, pan: float) -> Iterator[_Move | _Grip]:
         """Lower pad 8 onto the top just beyond the near side; the top's z, or None."""
@@ -478,7 +645,13 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
 
     # -- gripper probes --------------------------------------------------------------------------
     def _slide(
-        self, centre: np.ndarray, yaw: float, sign: float, z: float, known: list[Touch]
+        self,
+        centre: np.ndarray,
+        yaw: float,
+        sign: float,
+        z: float,
+        known: list[Touch],
+        beyond: float = -0.005,
     ) -> Iterator[_Move | _Grip]:
         """Slide along sign * (closing axis) until a finger pad meets the object; the touch, or None.
 
@@ -496,14 +669,16 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         if len(known) >= 2:
             pts = np.array([t.point for t in known])
             reach_side = float(np.max((centre - pts) @ u)) + 0.01
-        free = max(0.0, width / 2 - reach_side - 0.012)
+        free = max(0.0, width / 2 - reach_side - 0.02)
         if free > 0.005:
             quick = np.array([*(centre + free * u), z])
-            yield from self._line_to(quick, p.return_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
+            yield from self._line_to(
+                quick, p.approach_probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n
+            )
             if self._result is not None and self._result.touched:
                 pass  # touched early: handled below as the touch
         if self._result is None or not self._result.touched or free <= 0.005:
-            end = np.array([*(centre + (width / 2 - 0.005) * u), z])
+            end = np.array([*(centre + (width / 2 + beyond) * u), z])
             yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
         result = self._result
         assert result is not None
@@ -514,9 +689,13 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             correction = result.speed * (TAXEL_DELAY_S + self._stop_time() / 2)
             y_tool = tcp[:3, 1]
             # The finger behind the motion meets the object: the left one (+y) when sliding along -y.
-            finger = (
-                0 if "left" in result.reason else 1 if "right" in result.reason else (0 if sign < 0 else 1)
-            )
+            # The one ahead pressed from outside is no side of this object (something else).
+            finger = 0 if sign < 0 else 1
+        if (
+            result.touched
+            and result.reason.startswith("taxels")
+            and ("left", "right")[finger] in result.reason
+        ):
             face = tcp[:3, 3] + (1 if finger == 0 else -1) * y_tool * snap.gripper_width / 2
             face[:2] -= correction * u
             across = taxel_offset(snap.taxels[finger])
@@ -636,7 +815,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             self._result = _Result(False, f"no line: {line.reason}", snap, speed)
             return
         guard = guard if guard is not None else GuardSpec(ALL_PADS, wrench_force_n=15.0)
-        yield _Move(what, line.path, speed, guard, taxel_n=taxel_n)
+        yield _Move(what, _decimate(line.path, self._base()), speed, guard, taxel_n=taxel_n)
 
     def _sync_obstacles(self) -> None:
         """Every hypothesis as a box the planner keeps clear of."""
@@ -747,6 +926,29 @@ def window_load(grid: np.ndarray, rest: np.ndarray) -> np.ndarray:
         for dc in (-1, 0, 1)
     )
     return blocks.reshape(len(excess), -1).max(axis=1)
+
+
+def _pads_in(reason: str) -> list[int]:
+    """The pads a guard stop names ("pad 7 (+2.7 Pa),9 (...)" -> [7, 9])."""
+    if not reason.startswith("pad "):
+        return []
+    return [int(part.strip().split(" ")[0]) for part in reason[4:].split(",") if part.strip()]
+
+
+def _centre_from(supports: list[Support], guess: np.ndarray, half: float) -> np.ndarray:
+    """The centre of a disc touching every support line (its radius too, given three or more)."""
+    normals = np.array([s.normal for s in supports], dtype=float)
+    offsets = np.array([s.offset for s in supports], dtype=float)
+    if len(supports) >= 3:
+        a = np.hstack([normals, -np.ones((len(supports), 1))])
+        sol, *_ = np.linalg.lstsq(a, offsets, rcond=None)
+        if half * 0.5 < sol[2] < half * 2.5:
+            return sol[:2]
+    sol, *_ = np.linalg.lstsq(normals, offsets + half, rcond=None)
+    if len(supports) < 2:  # one line: keep the guess along it
+        n = normals[0]
+        return guess + (offsets[0] + half - float(guess @ n)) * n
+    return sol
 
 
 def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard:

@@ -117,10 +117,43 @@ def _rect_support(normal: np.ndarray, cx: float, cy: float, ha: float, hb: float
     return float(cx * normal[0] + cy * normal[1] - ha * along - hb * across)
 
 
+OUTLIER_M = 0.004  # a touch this far off the fitted outline is dropped (up to two of them)
+
+
 def fit_footprint(
     touches: list[Touch], center_guess: tuple[float, float], supports: list[Support] | None = None
 ) -> FootprintFit | None:
-    """The circle or rectangle that best explains the touches and supports (three or more in all)."""
+    """The circle or rectangle that best explains the touches and supports (three or more in all).
+
+    A touch far off the fitted outline (a finger that met something else) is dropped and
+    the fit repeated, while five or more touches remain.
+    """
+    kept = list(touches)
+    fit = _fit(kept, center_guess, supports)
+    for _ in range(2):
+        if fit is None or len(kept) < 5:
+            break
+        off = _outline_distance(fit, np.array([t.point for t in kept]))
+        worst = int(np.argmax(off))
+        if off[worst] <= OUTLIER_M:
+            break
+        kept.pop(worst)
+        fit = _fit(kept, center_guess, supports)
+    return fit
+
+
+def _outline_distance(fit: FootprintFit, pts: np.ndarray) -> np.ndarray:
+    if fit.shape == "cylinder":
+        return np.abs(np.hypot(pts[:, 0] - fit.center[0], pts[:, 1] - fit.center[1]) - fit.size[0] / 2)
+    return np.abs(
+        _rect_distance(pts, fit.center[0], fit.center[1], fit.size[0] / 2, fit.size[1] / 2, fit.yaw)
+    )
+
+
+def _fit(
+    touches: list[Touch], center_guess: tuple[float, float], supports: list[Support] | None = None
+) -> FootprintFit | None:
+    """One circle-or-rectangle fit of all the touches and supports."""
     supports = supports or []
     if len(touches) + len(supports) < 3 or len(touches) < 2:
         return None

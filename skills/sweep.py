@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from functools import lru_cache
+from typing import Literal
 
 import numpy as np
 import py_trees
@@ -55,6 +56,15 @@ RAMP_SCALE = 0.5  # slow moves still accelerate at half the arm's limits
 STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straight up
 
 Step = tuple[str, np.ndarray, float, bool]  # (what, joint target, speed scale, guarded)
+
+
+def _explained_by(h, contact: Contact, margin: float = 0.03) -> bool:
+    """Whether a localized hypothesis accounts for a contact: a candidate point on its outline."""
+    pts = contact.candidate_points()[:, :2] - np.asarray(h.position)
+    c, s = math.cos(h.yaw), math.sin(h.yaw)
+    local = np.abs(pts @ np.array([[c, -s], [s, c]]))
+    outside = np.linalg.norm(np.maximum(local - np.asarray(h.size) / 2, 0.0), axis=1)
+    return bool(outside.min() <= margin)
 
 
 def _base(robot: Robot) -> np.ndarray:
@@ -143,10 +153,13 @@ class SweepTable(py_trees.behaviour.Behaviour):
         calibration_key: str = "/skin/calibration",
         pads: tuple[int, ...] = tuple(range(11)),
         coverage_key: str | None = None,
+        phase: Literal["all", "cane", "tips"] = "all",
+        hypotheses_key: str | None = None,
     ) -> None:
         super().__init__(name)
         self.workcell = workcell
         self.params = params or SweepParams()
+        self.phase = phase
         self.guard_spec = GuardSpec(pads=pads)
         self.bb = self.attach_blackboard_client(name)
         self.bb.register_key("contacts", Access.WRITE, remap_to=contacts_key)
@@ -154,6 +167,9 @@ class SweepTable(py_trees.behaviour.Behaviour):
         self._coverage_key = coverage_key
         if coverage_key is not None:
             self.bb.register_key("coverage", Access.WRITE, remap_to=coverage_key)
+        self._hypotheses_key = hypotheses_key
+        if hypotheses_key is not None:
+            self.bb.register_key("hypotheses", Access.READ, remap_to=hypotheses_key)
         self._robot: Robot | None = None
         self._steps: Iterator[Step] | None = None
         self._current: Step | None = None
@@ -175,10 +191,17 @@ class SweepTable(py_trees.behaviour.Behaviour):
 
     def initialise(self) -> None:
         assert self._robot is not None, "setup(robot=...) first"
-        self.bb.contacts = []
-        self.coverage = CoverageMap(self.workcell, self.params)
+        resume = self.phase == "tips"  # the shadows of an earlier cane phase: go on from it
+        if not resume or not self.bb.exists("contacts") or self.bb.get("contacts") is None:
+            self.bb.contacts = []
+        known = (
+            self.bb.get("coverage") if self._coverage_key is not None and self.bb.exists("coverage") else None
+        )
+        self.coverage = known if resume and known is not None else CoverageMap(self.workcell, self.params)
         if self._coverage_key is not None:
             self.bb.coverage = self.coverage
+        for h in self._known():  # a localized object's own cells need no more exploring
+            self.coverage.explain_footprint(h.position, h.size, h.yaw, 0.01)
         self._touched = []
         self._shape, self._low, self._n_steps = None, False, 0
         self._steps = self._plan()
@@ -188,14 +211,14 @@ class SweepTable(py_trees.behaviour.Behaviour):
     def _plan(self) -> Iterator[Step]:
         p = self.params
         passes = []
-        if p.mode == "whole_body":
+        if p.mode == "whole_body" and self.phase != "tips":
             passes = [(arc.shape, arc.pan_from, arc.pan_to) for arc in plan_arcs(self.workcell, p)]
         for k, (shape, a, b) in enumerate(passes):
             self._label = f"cane {k}"
-            yield from self._pass(shape, a, b)
+            yield from self._pass(shape, a, b, outside_ends=True)
         tips = tip_shapes(p)
         assert self.coverage is not None
-        for k in range(p.max_tip_passes):
+        for k in range(p.max_tip_passes if self.phase != "cane" else 0):
             plan = self.coverage.next_pass(tips, heading(float(self._robot_q()[0])))
             if plan is None:
                 break
@@ -214,29 +237,33 @@ class SweepTable(py_trees.behaviour.Behaviour):
             self._label = "done"
             yield from self._rise()
 
-    def _pass(self, shape: ArmShape, a: float, b: float) -> Iterator[Step]:
+    def _pass(self, shape: ArmShape, a: float, b: float, outside_ends: bool = False) -> Iterator[Step]:
         """Sweep the stretch from pan a to pan b, hopping past every object met and feeling its far side.
 
         A stack of stretches still to sweep: (from, to, whether the arm is already low at from).
         A touch at t leaves (t, to) unswept: the arm lands beyond the object and sweeps back to
         feel its far side, then goes on to `to`; if the back sweep stops on something else
         first, the stretch between is split at its middle and swept both ways. Where no landing
-        beyond is free, the arm lands at `to` and sweeps back instead.
+        beyond is free, the arm lands at `to` and sweeps back instead. `outside_ends`: a and b lie
+        outside the region (a cane arc), so landing there needs no check against what was felt.
         """
         min_stretch = math.radians(2.0)
         # Start on free ground: back away from the stretch if known objects lie under the start.
         direction = math.copysign(1.0, b - a)
-        landed = yield from self._land(shape, a, -direction, a - direction * math.radians(40.0))
+        landed = yield from self._land(
+            shape, a, -direction, a - direction * math.radians(40.0), check=not outside_ends
+        )
         if landed is None:
             return
         todo: list[tuple[float, float, bool]] = [(landed, b, True)]
+        ends = {round(a, 6), round(b, 6)} if outside_ends else set()
         while todo:
             start, end, low = todo.pop()
             d = math.copysign(1.0, end - start)
             if (end - start) * d < min_stretch:
                 continue
             if not low:
-                start = yield from self._land(shape, start, d, end)
+                start = yield from self._land(shape, start, d, end, check=round(start, 6) not in ends)
                 if start is None:
                     continue
             touch = yield from self._sweep_until_touch(shape, end)
@@ -256,7 +283,9 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 todo += [(middle, t, False), (middle, back[0], False)]
             todo.append((float(self._robot_q()[0]), end, True))  # on from here, the arm is low
 
-    def _land(self, shape: ArmShape, pan: float, direction: float, limit: float) -> Iterator[Step]:
+    def _land(
+        self, shape: ArmShape, pan: float, direction: float, limit: float, check: bool = True
+    ) -> Iterator[Step]:
         """Hover over `pan` and lower into the shape, guarded; returns the pan landed at, or None.
 
         Where the lowering lands on something, the landing moves on in `direction` far enough
@@ -267,7 +296,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         step = math.radians(2.0)
         occupied = self._occupied()
         while (limit - pan) * direction > -1e-9:
-            if not self.coverage.landing_clear(
+            if check and not self.coverage.landing_clear(
                 shape, pan, occupied, p.landing_clearance_m, self.workcell.max_object_height
             ):
                 pan += direction * step  # felt objects would be under the arm here: further on
@@ -375,10 +404,33 @@ class SweepTable(py_trees.behaviour.Behaviour):
             for s in np.linspace(0.0, 1.0, 9)
         )
 
+    def _known(self) -> list:
+        """The localized hypotheses the task handed over (objects known precisely)."""
+        if self._hypotheses_key is None or not self.bb.exists("hypotheses"):
+            return []
+        return [h for h in self.bb.get("hypotheses") or [] if h.localized]
+
     def _occupied(self, depth: float | None = None) -> np.ndarray:
-        """Where felt objects may stand (a touch at hover height is a blip or too tall to matter)."""
+        """Where objects stand, (k, 3): z is the top above the table, inf where unknown.
+
+        Localized hypotheses give their footprint and height; contacts they do not explain
+        (a touch at hover height is a blip or too tall to matter) the body beyond the touch.
+        """
         depth = self.params.object_hop_m if depth is None else depth
-        parts = [c.occupied(depth) for c in self.bb.contacts if c.source != "transit"]
+        known = self._known()
+        parts = []
+        for h in known:
+            c, s = math.cos(h.yaw), math.sin(h.yaw)
+            half = np.asarray(h.size) / 2 + 0.01
+            grid = np.array([(a, b) for a in np.linspace(-1, 1, 5) for b in np.linspace(-1, 1, 5)]) * half
+            xy = grid @ np.array([[c, s], [-s, c]]) + np.asarray(h.position)
+            top = h.height if h.height is not None else math.inf
+            parts.append(np.column_stack([xy, np.full(len(xy), top)]))
+        for contact in self.bb.contacts:
+            if contact.source == "transit" or any(_explained_by(h, contact) for h in known):
+                continue
+            body = contact.occupied(depth)
+            parts.append(np.column_stack([body[:, :2], np.full(len(body), math.inf)]))
         return np.concatenate(parts) if parts else np.zeros((0, 3))
 
     def _robot_q(self) -> np.ndarray:

@@ -227,6 +227,7 @@ class Footprint:
     phi: np.ndarray
     width: np.ndarray
     pads: np.ndarray
+    bottom: np.ndarray  # each disc's pad bottom above the table (m)
 
 
 @lru_cache(maxsize=64)
@@ -245,19 +246,22 @@ def footprint(
     only the discs whose bottom is at least that high (a tip's raised forearm).
     """
     q = shape.pose(math.pi)
-    rho, phi, width, which = [], [], [], []
+    rho, phi, width, which, lows = [], [], [], [], []
     for pad, points, bottom, radius in _pad_samples(q, inset=inset):
         if pad not in pads:
             continue
         low = (bottom < min_object_height - 0.01) & (bottom > -0.005)
         if above is not None:
             low &= bottom >= above - 0.01
-        for p in points[low]:
+        for p, b in zip(points[low], bottom[low], strict=True):
             rho.append(math.hypot(p[0], p[1]))
             phi.append(math.atan2(p[1], p[0]))
             width.append(radius + grow)
             which.append(pad)
-    return Footprint(np.array(rho), np.array(phi), np.array(width), np.array(which, dtype=int))
+            lows.append(float(b))
+    return Footprint(
+        np.array(rho), np.array(phi), np.array(width), np.array(which, dtype=int), np.array(lows)
+    )
 
 
 def hover_shape(shape: ArmShape, height: float, min_radius: float) -> ArmShape:

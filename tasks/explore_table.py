@@ -51,7 +51,6 @@ KEYS = {
     "workcell_key": f"{NAMESPACE}/workcell",
 }
 MAX_PUSH_M = 0.02  # exploring must not push an object further than this
-SWEEP_SHARE, LOCALIZE_SHARE = 0.45, 0.5  # of the episode's robot-time budget
 
 
 class NoteWorkcell(py_trees.behaviour.Behaviour):
@@ -112,7 +111,12 @@ def explore_subtree(
     """Sweep, cluster and localize: contacts -> localized hypotheses on `hypotheses_key`.
 
     What clear_table (or any task) plugs in to find the objects; the skin must already be
-    calibrated. Sim-time budgets are shares of the scenario's robot-time budget.
+    calibrated. Whole-body: the cane sweeps the table, the contacts become hypotheses, the
+    gripper pins them down, and only then do cane-tip passes look into the shadows behind
+    them (their footprints and heights known, the tips' raised forearms can pass over the
+    short ones), and whatever those find is clustered and localized in turn. End-effector
+    only (`sweep.mode: ee_only`): tip passes over the whole table, then cluster, localize.
+    Sim-time budgets are shares of the scenario's robot-time budget.
     """
     k = dict(KEYS if keys is None else keys)
     if hypotheses_key is not None:
@@ -121,37 +125,57 @@ def explore_subtree(
     sweep_params = skill_params(scenario, "sweep", SweepParams)
     cluster_params = skill_params(scenario, "cluster", ClusterParams)
     localize_params = skill_params(scenario, "localize", LocalizeParams)
-    sweep = SweepTable(
-        "Sweep Table", workcell, sweep_params, contacts_key=k["contacts_key"], coverage_key=k["coverage_key"]
-    )
-    cluster = ClusterContacts(
-        "Cluster Contacts",
-        cluster_params,
-        contacts_key=k["contacts_key"],
-        coverage_key=k["coverage_key"],
-        hypotheses_key=k["hypotheses_key"],
-        labels_key=k["labels_key"],
-        table_z=workcell.table_height,
-    )
-    localize = LocalizeHypotheses(
-        "Localize Hypotheses",
-        workcell,
-        localize_params,
-        hypotheses_key=k["hypotheses_key"],
-        touches_key=k["touches_key"],
-        rejected_key=k["rejected_key"],
-    )
-    return py_trees.composites.Sequence(
-        "Explore",
-        memory=True,
-        children=[
-            PhaseClock("sweep", SimTimeout("Sweep Budget", sweep, budget * SWEEP_SHARE), k["phases_key"]),
-            cluster,
-            PhaseClock(
-                "localize", SimTimeout("Localize Budget", localize, budget * LOCALIZE_SHARE), k["phases_key"]
-            ),
-        ],
-    )
+
+    def sweep(name: str, phase: str, share: float) -> py_trees.behaviour.Behaviour:
+        behaviour = SweepTable(
+            name,
+            workcell,
+            sweep_params,
+            contacts_key=k["contacts_key"],
+            coverage_key=k["coverage_key"],
+            phase=phase,  # type: ignore[arg-type]
+            hypotheses_key=k["hypotheses_key"],
+        )
+        return PhaseClock(
+            name.lower(), SimTimeout(f"{name} Budget", behaviour, budget * share), k["phases_key"]
+        )
+
+    def cluster(name: str) -> py_trees.behaviour.Behaviour:
+        return ClusterContacts(
+            name,
+            cluster_params,
+            contacts_key=k["contacts_key"],
+            coverage_key=k["coverage_key"],
+            hypotheses_key=k["hypotheses_key"],
+            labels_key=k["labels_key"],
+            table_z=workcell.table_height,
+        )
+
+    def localize(name: str, share: float) -> py_trees.behaviour.Behaviour:
+        behaviour = LocalizeHypotheses(
+            name,
+            workcell,
+            localize_params,
+            hypotheses_key=k["hypotheses_key"],
+            touches_key=k["touches_key"],
+            rejected_key=k["rejected_key"],
+        )
+        return PhaseClock(
+            name.lower(), SimTimeout(f"{name} Budget", behaviour, budget * share), k["phases_key"]
+        )
+
+    if sweep_params.mode == "ee_only":
+        children = [sweep("Sweep", "all", 0.55), cluster("Cluster Contacts"), localize("Localize", 0.4)]
+    else:
+        children = [
+            sweep("Sweep", "cane", 0.2),
+            cluster("Cluster Contacts"),
+            localize("Localize", 0.3),
+            sweep("Shadow Sweep", "tips", 0.2),
+            cluster("Cluster New Contacts"),
+            localize("Localize New", 0.2),
+        ]
+    return py_trees.composites.Sequence("Explore", memory=True, children=children)
 
 
 def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviour:

@@ -1,10 +1,12 @@
 """clear_table: find every object by touch, grasp it, carry it to the bin, release it.
 
 What it is: the seed system end to end (seed 002). The robot, knowing only its
-workcell, calibrates its skin, explores the table (issue 4's sweeps and vote-map
-clustering of the contacts into hypotheses), then for each hypothesis: plans a grasp, approaches, descends,
-closes (with or without haptic feedback: the `grasp.haptic_feedback` parameter the
-`haptic` and `blind` variants set), lifts, verifies the grasp by touch and weight,
+workcell, calibrates its skin, explores the table (issue 4's explore subtree:
+sweeps, clustering of the contacts into hypotheses, localization by probing; an
+exploration phase that runs out of its budget leaves what it found so far), then
+for each hypothesis: plans a grasp, approaches, descends, closes (with or without
+haptic feedback: the `grasp.haptic_feedback` parameter the `haptic` and `blind`
+variants set), lifts, verifies the grasp by touch and weight,
 carries the object to the bin and confirms the release. A failed attempt is tried
 again (within the attempts and the per-object budget) from the estimate the last
 attempt's touches corrected; then the object is given up and the next one taken.
@@ -20,18 +22,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
 from skills.calibrate import CalibrateSkin
-from skills.clustering import ClusterParams, cluster_contacts, region_grid
 from skills.grasp import GraspLog, grasp_sequence
 from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate
 from skills.place import PlaceParams, place_sequence
 from skills.sim_timeout import SimTimeout
-from skills.sweep import SweepTable
-from skills.sweep_plan import SweepParams
 from skills.verify import VerifyGrasp
 from skills.workcell import Workcell
 from tasks.params import skill_params
@@ -202,62 +200,23 @@ class ForEachObject(py_trees.decorators.Decorator):
         return Status.RUNNING
 
 
-class ClusterContacts(py_trees.behaviour.Behaviour):
-    """Cluster Contacts: issue 4's vote-map clustering of the sweep's contacts into hypotheses.
-
-    Reads: contacts, coverage (the cells the sweeps passed freely). Writes: hypotheses.
-    """
-
-    def __init__(
-        self,
-        name: str,
-        workcell: Workcell,
-        params: ClusterParams,
-        contacts_key: str,
-        coverage_key: str,
-        hypotheses_key: str,
-    ) -> None:
-        super().__init__(name)
-        self.workcell = workcell
-        self.params = params
-        self.bb = self.attach_blackboard_client(name)
-        self.bb.register_key("contacts", Access.READ, remap_to=contacts_key)
-        self.bb.register_key("coverage", Access.READ, remap_to=coverage_key)
-        self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
-
-    def update(self) -> Status:
-        contacts = list(self.bb.get("contacts") if self.bb.exists("contacts") else [])
-        coverage = self.bb.get("coverage") if self.bb.exists("coverage") else None
-        if coverage is not None:
-            cells, free = np.column_stack([coverage.x, coverage.y]), coverage.free
-        else:
-            w = self.workcell
-            cells, free = region_grid(w.region_x, w.region_y, self.params.cell_m), None
-        hypotheses, _ = cluster_contacts(contacts, cells, free, self.params, self.workcell.table_height)
-        self.bb.hypotheses = hypotheses
-        self.feedback_message = f"{len(hypotheses)} hypotheses from {len(contacts)} contacts"
-        return Status.SUCCESS
-
-
 def explore_subtree(
     scenario: Scenario, workcell: Workcell, hypotheses_key: str
 ) -> py_trees.behaviour.Behaviour:
-    """Explore: issue 4's sweep and contact clustering (its precise localization is not wired yet)."""
-    sweep_params = skill_params(scenario, "sweep", SweepParams)
-    cluster_params = skill_params(scenario, "cluster", ClusterParams)
-    sweep = SweepTable(
-        "Sweep Table", workcell, sweep_params, contacts_key=CONTACTS_KEY, coverage_key=COVERAGE_KEY
-    )
-    return py_trees.composites.Sequence(
-        "Explore",
-        memory=True,
-        children=[
-            SimTimeout("Sweep Budget", sweep, duration_s=scenario.budget.robot_time_s * 0.4),
-            ClusterContacts(
-                "Cluster Contacts", workcell, cluster_params, CONTACTS_KEY, COVERAGE_KEY, hypotheses_key
-            ),
-        ],
-    )
+    """Explore: issue 4's sweep, contact clustering and precise localization, under this task's keys."""
+    from tasks.explore_table import explore_subtree as issue4_explore
+
+    keys = {
+        "contacts_key": CONTACTS_KEY,
+        "coverage_key": COVERAGE_KEY,
+        "hypotheses_key": hypotheses_key,
+        "labels_key": f"{NAMESPACE}/contact_clusters",
+        "touches_key": f"{NAMESPACE}/probe_touches",
+        "rejected_key": f"{NAMESPACE}/rejected",
+        "phases_key": f"{NAMESPACE}/phases",
+        "workcell_key": f"{NAMESPACE}/workcell",
+    }
+    return issue4_explore(scenario, workcell, hypotheses_key, keys)
 
 
 def object_subtree(
@@ -294,7 +253,13 @@ def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviou
     return py_trees.composites.Sequence(
         "Clear Table",
         memory=True,
-        children=[CalibrateSkin(), explore_subtree(scenario, workcell, KEYS["hypotheses_key"]), each],
+        children=[
+            CalibrateSkin(),
+            py_trees.decorators.FailureIsSuccess(
+                "Explored", explore_subtree(scenario, workcell, KEYS["hypotheses_key"])
+            ),
+            each,
+        ],
     )
 
 

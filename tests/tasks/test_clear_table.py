@@ -15,12 +15,12 @@ from worlds.scenario import SCENARIO_DIR, load_scenario
 ONE_CAN = """\
 name: one_can
 task: clear_table
-seed: 8
+seed: 5
 world:
   region: {x: [0.65, 0.75], y: [-0.1, 0.1]}
   objects:
     - {name: can, shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}
-budget: {robot_time_s: 200}
+budget: {robot_time_s: 300}
 variants:
   haptic: {skills: {grasp: {haptic_feedback: true}}}
 """

@@ -34,10 +34,16 @@ class PassPlan:
     heading_from: float
     heading_to: float
     cells: np.ndarray  # indices into the grid
+    needed: np.ndarray  # per cell, the heading that puts it under the shape's low pads
 
     @property
     def n_cells(self) -> int:
         return len(self.cells)
+
+    def cells_within(self, a: float, b: float, margin: float) -> int:
+        """How many of its cells a sweep over headings a..b would pass over."""
+        lo, hi = sorted((a, b))
+        return int(np.count_nonzero((self.needed >= lo - margin) & (self.needed <= hi + margin)))
 
 
 class CoverageMap:
@@ -203,7 +209,7 @@ class CoverageMap:
                 a, b = float(needed[group].min()) - margin, float(needed[group].max()) + margin
                 if abs(arm_heading - b) < abs(arm_heading - a):
                     a, b = b, a
-                plan = PassPlan(shape, a, b, cells)
+                plan = PassPlan(shape, a, b, cells, needed[group])
                 if best is None or plan.n_cells > best.n_cells:
                     best = plan
         return best

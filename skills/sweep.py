@@ -202,6 +202,8 @@ class SweepTable(py_trees.behaviour.Behaviour):
             self.bb.coverage = self.coverage
         for h in self._known():  # a localized object's own cells need no more exploring
             self.coverage.explain_footprint(h.position, h.size, h.yaw, 0.01)
+        if resume:  # what was unsafe to try then may be safe now that objects are known
+            self.coverage.tried = {}
         self._touched = []
         self._shape, self._low, self._n_steps = None, False, 0
         self._steps = self._plan()
@@ -232,7 +234,9 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 p.landing_clearance_m,
                 self.workcell.max_object_height,
             ):
-                yield from self._pass(plan.shape, pan_for(a), pan_for(b))
+                # A pass costs a landing and a rise: not worth it for a sliver of the shadow.
+                if plan.cells_within(a, b, math.radians(1.0)) >= p.min_pass_cells:
+                    yield from self._pass(plan.shape, pan_for(a), pan_for(b))
         if self._shape is not None:
             self._label = "done"
             yield from self._rise()

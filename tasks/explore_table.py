@@ -78,7 +78,11 @@ class NoteWorkcell(py_trees.behaviour.Behaviour):
 
 
 class PhaseClock(py_trees.decorators.Decorator):
-    """Run the child and note the robot time it took under `phases_key` (name -> seconds)."""
+    """Run the child and note the robot time it took under `phases_key` (name -> seconds).
+
+    A child that ran out of its sim-time budget (a `SimTimeout` saying "timed out") counts as
+    done: the phase hands on what it found so far. Any other failure is a failure.
+    """
 
     def __init__(self, name: str, child: py_trees.behaviour.Behaviour, phases_key: str) -> None:
         super().__init__(name=name, child=child)
@@ -97,6 +101,8 @@ class PhaseClock(py_trees.decorators.Decorator):
     def update(self) -> Status:
         status = self.decorated.status
         self.feedback_message = self.decorated.feedback_message
+        if status == Status.FAILURE and self.feedback_message.startswith("timed out"):
+            status = Status.SUCCESS
         if status in (Status.SUCCESS, Status.FAILURE):
             assert self._robot is not None
             phases = dict(self.bb.get("phases") or {}) if self.bb.exists("phases") else {}
@@ -115,7 +121,7 @@ def explore_subtree(
     gripper pins them down, and only then do cane-tip passes look into the shadows behind
     them (their footprints and heights known, the tips' raised forearms can pass over the
     short ones), and whatever those find is clustered and localized in turn. End-effector
-    only (`sweep.mode: ee_only`): tip passes over the whole table, then cluster, localize.
+    only (`sweep.mode: ee_only`): the same, the first sweep being tip passes over the table.
     Sim-time budgets are shares of the scenario's robot-time budget.
     """
     k = dict(KEYS if keys is None else keys)
@@ -164,17 +170,17 @@ def explore_subtree(
             name.lower(), SimTimeout(f"{name} Budget", behaviour, budget * share), k["phases_key"]
         )
 
-    if sweep_params.mode == "ee_only":
-        children = [sweep("Sweep", "all", 0.55), cluster("Cluster Contacts"), localize("Localize", 0.4)]
-    else:
-        children = [
-            sweep("Sweep", "cane", 0.2),
-            cluster("Cluster Contacts"),
-            localize("Localize", 0.3),
-            sweep("Shadow Sweep", "tips", 0.2),
-            cluster("Cluster New Contacts"),
-            localize("Localize New", 0.2),
-        ]
+    # The first sweep is the cane's (whole body) or the tips' over the whole table (end-effector
+    # only); either way what it found is pinned down before the tips look into what is left.
+    first = "cane" if sweep_params.mode == "whole_body" else "all"
+    children = [
+        sweep("Sweep", first, 0.25),
+        cluster("Cluster Contacts"),
+        localize("Localize", 0.3),
+        sweep("Shadow Sweep", "tips", 0.2),
+        cluster("Cluster New Contacts"),
+        localize("Localize New", 0.2),
+    ]
     return py_trees.composites.Sequence("Explore", memory=True, children=children)
 
 

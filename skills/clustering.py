@@ -143,6 +143,13 @@ def cluster_contacts(
     for i in range(len(contacts)):
         ids = labels[best[i] & (labels >= 0)]
         assignment.append(int(np.bincount(ids).argmax()) if len(ids) else -1)
+    # A contact whose best-agreed cells the clustering left as noise, though it has a support
+    # of its own, is regrouped with the others by what they can share.
+    loose = [i for i, k in enumerate(assignment) if k < 0 and masks[i].sum() >= params.min_cells]
+    if loose:
+        top = max(assignment) + 1 if assignment else 0
+        for i in loose:
+            assignment[i] = top  # one more cluster, split by consistency below
     hypotheses, final = _hypotheses(contacts, cells, masks, assignment, params, table_z)
     return hypotheses, final
 
@@ -154,14 +161,16 @@ def _hypotheses(contacts, cells, masks, assignment, params, table_z):
         if k >= 0:
             groups.setdefault(k, []).append(i)
     raw = []
-    for members in groups.values():
-        common = np.logical_and.reduce(masks[members])
-        if common.sum() < params.min_cells:  # no single place explains them all: the best-agreed one
-            region = masks[members].sum(axis=0)
-            common = region == region.max()
-        if common.sum() < params.min_cells:
-            continue
-        raw.append((members, common))
+    for cluster in groups.values():
+        # Contacts whose possible centres do not overlap cannot have touched one object.
+        for members in _consistent(cluster, masks, params.min_cells):
+            common = np.logical_and.reduce(masks[members])
+            if common.sum() < params.min_cells:  # no single place explains them all: the best-agreed one
+                region = masks[members].sum(axis=0)
+                common = region == region.max()
+            if common.sum() < params.min_cells:
+                continue
+            raw.append((members, common))
     # Merge hypotheses whose centres are closer than an object could be to another.
     merged: list[tuple[list[int], np.ndarray]] = []
     for members, common in sorted(raw, key=lambda r: -len(r[0])):
@@ -179,6 +188,24 @@ def _hypotheses(contacts, cells, masks, assignment, params, table_z):
             final[i] = k
         hypotheses.append(_describe(k, [contacts[i] for i in members], cells[common], params, table_z))
     return hypotheses, final
+
+
+def _consistent(members: list[int], masks: np.ndarray, min_cells: int) -> list[list[int]]:
+    """Split contacts into groups that one object can explain: a common region of possible centres.
+
+    The most telling contacts (the smallest supports) first; each joins the first group it
+    still shares at least `min_cells` possible centres with, or starts a new one.
+    """
+    groups: list[tuple[list[int], np.ndarray]] = []
+    for i in sorted(members, key=lambda i: int(masks[i].sum())):
+        for k, (group, common) in enumerate(groups):
+            both = common & masks[i]
+            if both.sum() >= min_cells:
+                groups[k] = ([*group, i], both)
+                break
+        else:
+            groups.append(([i], masks[i].copy()))
+    return [group for group, _ in groups]
 
 
 def _touch_points(contacts: list[Contact], centre: np.ndarray, params: ClusterParams) -> np.ndarray:

@@ -69,7 +69,6 @@ PAD9_LATERAL = 0.174  # pad 9's axis beside the arm's line in the cane-tip shape
 PAD9_RADIUS = rm.MODEL.pads[9].shape.size[0]
 PAD7_RIGHT = 0.045 - rm.MODEL.pads[7].shape.size[0]  # the forearm pad's right side beside the arm's line
 ALL_PADS = tuple(range(11))
-_DEBUG = __import__("os").environ.get("LOCALIZE_DEBUG") == "1"
 
 
 class LocalizeParams(BaseModel):
@@ -83,7 +82,8 @@ class LocalizeParams(BaseModel):
     min_half_width: float = Field(0.02, gt=0.0)
     approach_speed_m_s: float = Field(0.5, gt=0.0)  # planned moves above everything expected
     pad_speed_m_s: float = Field(0.1, gt=0.0)  # a soft pad towards an object (the sweep's speed)
-    lower_speed_m_s: float = Field(0.15, gt=0.0)  # a soft pad onto a top (pressing down tips nothing)
+    lower_speed_m_s: float = Field(0.15, gt=0.0)  # landing the cane tip beside an object
+    top_speed_m_s: float = Field(0.08, gt=0.0)  # a soft pad onto a top: gentle enough for a glass
     descend_speed_m_s: float = Field(0.12, gt=0.0)  # fingertips down beside a known object
     probe_speed_m_s: float = Field(0.04, gt=0.0)  # a finger pad towards a side (slower tips light ones)
     approach_probe_speed_m_s: float = Field(0.08, gt=0.0)  # up to 2 cm short of where a side may be
@@ -354,20 +354,6 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     break
         yield from self._rise(top + 0.04 + TIP_BELOW_TCP)
         fit = fit_footprint(touches, tuple(centre), supports)
-        if _DEBUG:
-            print(
-                "PROBED",
-                h.name,
-                "supports",
-                [(tuple(np.round(x.normal, 3)), round(x.offset, 4)) for x in supports],
-            )
-            print(
-                "PROBED",
-                h.name,
-                "touches",
-                [(tuple(np.round(t.point, 4)), tuple(np.round(t.direction, 2))) for t in touches],
-            )
-            print("PROBED", h.name, "fit", fit)
         return self._refined(h, fit, centre, top - z0, len(touches) + 2)
 
     def _straddle(
@@ -599,7 +585,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return None
         low = shape.pose(pan)
         yield _Move(
-            "lower", np.array([self._robot_q(), low]), p.lower_speed_m_s, GuardSpec(ALL_PADS), tool=False
+            "lower", np.array([self._robot_q(), low]), p.top_speed_m_s, GuardSpec(ALL_PADS), tool=False
         )
         result = self._result
         assert result is not None
@@ -960,12 +946,12 @@ def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard
     rest = np.asarray(rest, dtype=float)
 
     def check(snap: Snapshot) -> str | None:
-        reason = guard(snap) if guard is not None else None
-        if reason:
-            return reason
+        # The finger pads first: a touch they feel is also in the wrist's wrench a moment later.
         load = window_load(snap.taxels, rest)
         hit = [side for side, f in zip(("left", "right"), load, strict=True) if f > limit_n]
-        return f"taxels {'+'.join(hit)} ({load.max():.2f} N)" if hit else None
+        if hit:
+            return f"taxels {'+'.join(hit)} ({load.max():.2f} N)"
+        return guard(snap) if guard is not None else None
 
     return check
 

@@ -192,7 +192,7 @@ def _fit(
             best = (rms, sol.x)
     assert best is not None
     rms_b, xb = best
-    if rms_b < BOX_RATIO * rms_c and rms_c > ROUND_RMS_M:
+    if rms_b < BOX_RATIO * rms_c and rms_c > ROUND_RMS_M and len(touches) >= 4:
         ha, hb, yaw = abs(xb[2]), abs(xb[3]), math.remainder(xb[4], math.pi)
         if ha < hb:  # the footprint's x is its longer side
             ha, hb, yaw = hb, ha, math.remainder(yaw + math.pi / 2, math.pi)

@@ -1,0 +1,101 @@
+"""Clustering: contacts become hypotheses; two objects close together stay two; a blip is no object."""
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+
+from robots.frames import pad_poses
+from skills.clustering import ClusterParams, cluster_contacts
+from skills.contact import estimate_contact, pad_motion
+from skills.coverage import CoverageMap
+from skills.sweep import SweepTable
+from skills.sweep_plan import ArmShape, SweepParams, pan_for
+from skills.workcell import Workcell
+from tests.explore_setup import run_until_done, scenario, started
+
+CANS = [
+    "{name: a, shape: cylinder, radius: 0.03, height: 0.2, mass: 0.3}",
+    "{name: b, shape: cylinder, radius: 0.03, height: 0.18, mass: 0.3}",
+]
+WORKCELL = Workcell(
+    (0.45, 0.0), (1.2, 0.9), 0.0, (-0.1, 0.8), (0.4, 0.3, 0.15), 0.01, (0.45, 0.98), (-0.38, 0.38)
+)
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    py_trees.blackboard.Blackboard.clear()
+    yield
+    py_trees.blackboard.Blackboard.clear()
+
+
+def test_two_objects_close_together_become_two_clusters(tmp_path):
+    # Set up (truth allowed in tests): seed 4 puts the two cans 15 cm apart, at the same reach.
+    scn = scenario(tmp_path, CANS, region=(0.64, 0.66, -0.11, 0.11), spacing=0.15, seed=4, budget=300)
+    episode = started(scn)
+    try:
+        run_until_done(episode, 300)
+        sweep = next(b for b in episode.tree.root.iterate() if isinstance(b, SweepTable))
+        contacts = py_trees.blackboard.Blackboard.storage["/skin_check/contacts"]
+        truth = [np.array(o.initial_position[:2]) for o in episode.judge.world.objects]
+        assert np.linalg.norm(truth[0] - truth[1]) < 0.16
+        cells = np.stack([sweep.coverage.x, sweep.coverage.y], axis=1)
+        print()
+        for method in ("dbscan", "meanshift"):  # the measurement behind the default (bench: --clustering)
+            hypotheses, _ = cluster_contacts(
+                contacts, cells, sweep.coverage.free, ClusterParams(method=method)
+            )
+            errors = [min(math.dist(h.position, t) for h in hypotheses) for t in truth]
+            print(f"{method}: {len(hypotheses)} hypotheses from {len(contacts)} contacts, errors {errors}")
+            assert len(hypotheses) == 2, method
+            assert max(errors) < 0.06, method  # each can has a hypothesis near it ...
+            nearest = {int(np.argmin([math.dist(h.position, t) for h in hypotheses])) for t in truth}
+            assert nearest == {0, 1}, method  # ... a different one
+    finally:
+        episode.client.disconnect()
+
+
+def _blip():
+    """A forearm pad firing in mid-sweep at heading 0 with nothing there (what noise would do)."""
+    shape = ArmShape("cane", 0.105, 0.095)
+    q = shape.pose(pan_for(0.0))
+    qd = np.zeros(6)
+    qd[0] = 1.0
+    return shape, estimate_contact(5, 1.0, q, pad_motion(5, q, qd), qd=qd)
+
+
+def test_a_blip_that_the_sweep_then_passed_through_is_no_hypothesis():
+    shape, blip = _blip()
+    coverage = CoverageMap(WORKCELL, SweepParams())
+    cells = np.stack([coverage.x, coverage.y], axis=1)
+    # Without any sweep over it, a single touch is a (weak) hypothesis: the test can fail ...
+    alone, _ = cluster_contacts([blip], cells, coverage.free)
+    assert len(alone) == 1 and alone[0].n_contacts == 1
+    # ... but the sweep went on (the arm backed off, hopped and swept back through it) and felt nothing.
+    coverage.mark_sweep(shape, pan_for(-0.15), pan_for(0.25))
+    hypotheses, labels = cluster_contacts([blip], cells, coverage.free)
+    assert hypotheses == [] and labels == [-1]
+
+
+def test_a_blip_beside_real_contacts_does_not_join_or_split_them():
+    shape, blip = _blip()
+    coverage = CoverageMap(WORKCELL, SweepParams())
+    cells = np.stack([coverage.x, coverage.y], axis=1)
+    # Two touches of one object about heading -0.3 rad, from either side (pad 5 moving towards it).
+    real = []
+    for pan, turn in ((pan_for(-0.42), 1.0), (pan_for(-0.18), -1.0)):  # a 7 cm gap between the pads
+        q = shape.pose(pan)
+        qd = np.zeros(6)
+        qd[0] = turn
+        real.append(estimate_contact(5, 0.0, q, pad_motion(5, q, qd), qd=qd))
+    coverage.mark_sweep(shape, pan_for(-0.15), pan_for(0.25))  # swept freely through the blip
+    hypotheses, labels = cluster_contacts([*real, blip], cells, coverage.free)
+    assert len(hypotheses) == 1 and labels == [0, 0, -1]
+    assert hypotheses[0].n_contacts == 2
+    # Midway between the two pads (the forearm sits 4.5 cm left of the arm's heading).
+    pads = [pad_poses(np.array(c.q))[5][:2, 3] for c in real]
+    middle = 0.5 * sum(math.atan2(p[1], p[0]) for p in pads)
+    centre_heading = math.atan2(hypotheses[0].position[1], hypotheses[0].position[0])
+    assert centre_heading == pytest.approx(middle, abs=0.02)

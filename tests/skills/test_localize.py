@@ -1,0 +1,94 @@
+"""Precise localization: touching a box from several sides recovers where it is, its size and yaw."""
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+
+from skills.calibrate import CalibrateSkin
+from skills.hypothesis import Hypothesis
+from skills.localize import LocalizeHypotheses
+from skills.probe import Support, Touch, fit_footprint
+from tasks.episode import workcell
+from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
+
+BOX = "{name: box, shape: box, size: [0.07, 0.05, 0.16], yaw_deg: 30, mass: 0.3, friction: 0.9}"
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    py_trees.blackboard.Blackboard.clear()
+    yield
+    py_trees.blackboard.Blackboard.clear()
+
+
+def test_probing_a_box_recovers_its_position_size_yaw_and_height(tmp_path):
+    scn = scenario(tmp_path, [BOX], region=(0.69, 0.71, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    try:
+        box = episode.judge.world.objects[0]
+        centre = np.array(box.initial_position[:2])
+        radial = centre / np.linalg.norm(centre)
+        # Set up from the truth (tests may): where a sweep would have left it, 4 cm off along the
+        # arm (pads are long) and 1.5 cm across, with that doubt, as an unknown shape.
+        guess = centre + 0.04 * radial + 0.015 * np.array([-radial[1], radial[0]])
+        h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 2, (0.1, 0.03), tuple(radial))
+        key = "/explore/hypotheses"
+        root = py_trees.composites.Sequence(
+            "Probe",
+            memory=True,
+            children=[CalibrateSkin(), Put(key, [h]), LocalizeHypotheses("Localize", workcell(scn))],
+        )
+        with_tree(episode, root)
+        status = run_until_done(episode, 150)
+        assert status == py_trees.common.Status.SUCCESS
+        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        assert found.localized and found.shape == "box"
+        assert math.dist(found.position, centre) < 0.01
+        # The rectangle looks the same turned by 180 degrees, and by 90 with its sides swapped.
+        best = min(
+            (abs(math.remainder(found.yaw + k * math.pi / 2 - box.initial_yaw, math.pi)), k) for k in range(4)
+        )
+        sides = np.array(found.size if best[1] % 2 == 0 else found.size[::-1])
+        assert math.degrees(best[0]) < 5.0
+        assert np.all(np.abs(sides - np.array(box.footprint)) / np.array(box.footprint) < 0.1), sides
+        assert found.height == pytest.approx(box.height, abs=0.01)
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01
+    finally:
+        episode.client.disconnect()
+
+
+def test_fit_tells_a_circle_from_a_rectangle():
+    rng = np.random.default_rng(3)
+    centre = np.array([0.7, 0.1])
+    circle = [
+        Touch(
+            tuple(centre + 0.03 * np.array([math.cos(a), math.sin(a)]) + rng.normal(0, 5e-4, 2)), (0, 0), 0.1
+        )
+        for a in np.linspace(0, 2 * math.pi, 8, endpoint=False)
+    ]
+    fit = fit_footprint(circle, (0.71, 0.09))
+    assert fit is not None and fit.shape == "cylinder"
+    assert fit.size[0] == pytest.approx(0.06, abs=0.002)
+    # A 6 x 4 cm rectangle at 20 degrees: points on each side, and its near side as a support.
+    yaw, ha, hb = math.radians(20), 0.03, 0.02
+    rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    local = [
+        (ha, 0.01),
+        (ha, -0.01),
+        (-ha, 0.008),
+        (-ha, -0.012),
+        (0.01, hb),
+        (-0.015, hb),
+        (0.012, -hb),
+        (-0.01, -hb),
+    ]
+    rect = [Touch(tuple(centre + rot @ np.array(p) + rng.normal(0, 5e-4, 2)), (0, 0), 0.1) for p in local]
+    normal = rot @ np.array([1.0, 0.0])
+    support = Support(tuple(normal), float((centre @ normal) - ha))
+    fit = fit_footprint(rect, (0.71, 0.09), [support])
+    assert fit is not None and fit.shape == "box"
+    assert sorted(fit.size) == pytest.approx([0.04, 0.06], abs=0.003)
+    assert math.degrees(abs(math.remainder(fit.yaw - yaw, math.pi / 2))) < 3.0

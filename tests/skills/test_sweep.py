@@ -1,0 +1,89 @@
+"""The table sweep: it finds what stands in front of the arm, says where it touched, stays gentle."""
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+
+from skills.contact import estimate_contact, pad_motion
+from skills.coverage import CoverageMap
+from skills.sweep import SweepTable
+from skills.sweep_plan import ArmShape, SweepParams, footprint, heading, pan_for, tip_shapes
+from tasks.episode import workcell
+from tests.explore_setup import run_until_done, scenario, started
+
+CAN = "{name: can, shape: cylinder, radius: 0.035, height: 0.2, mass: 0.3}"
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    py_trees.blackboard.Blackboard.clear()
+    yield
+    py_trees.blackboard.Blackboard.clear()
+
+
+def test_object_in_front_of_the_forearm_is_felt_where_it_stands(tmp_path):
+    # Set up (truth allowed in tests): one can about 0.75 m out, straight ahead, in the forearm's path.
+    scn = scenario(tmp_path, [CAN], region=(0.74, 0.76, -0.01, 0.01), budget=200)
+    episode = started(scn)
+    try:
+        run_until_done(episode, 200)
+        sweep = next(b for b in episode.tree.root.iterate() if isinstance(b, SweepTable))
+        contacts = py_trees.blackboard.Blackboard.storage["/skin_check/contacts"]
+        can = episode.judge.world.objects[0]
+        centre, radius = np.array(can.initial_position[:2]), 0.035
+        side = [c for c in contacts if c.source == "sweep"]
+        assert side, "the sweep felt nothing"
+        for c in side:
+            # The touch is somewhere on the pad's leading surface: some candidate lies on the can's
+            # outline, within the pad's uncertainty across it (stopping overshoot, compression).
+            gaps = np.abs(np.linalg.norm(c.candidate_points()[:, :2] - centre, axis=1) - radius)
+            assert gaps.min() <= c.sigma_across + 0.004, (c.pad, gaps.min())
+        assert any(c.pad in (4, 5, 6, 7) for c in side)  # the forearm met it
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01
+        # What the sweep passed over freely excludes where the can stands, and most else.
+        k = int(np.argmin(np.hypot(sweep.coverage.x - centre[0], sweep.coverage.y - centre[1])))
+        assert not sweep.coverage.free[k]
+    finally:
+        episode.client.disconnect()
+
+
+def test_a_pad_moving_along_its_axis_touches_with_its_end_cap():
+    # The cane tip's wrist pad 8 lies across the arm; turning the base moves it along its axis.
+    q = ArmShape("tip", 0.8, 0.085).pose(math.pi)
+    qd = np.zeros(6)
+    qd[0] = -1.0  # clockwise: the pad's end at the arm's right leads
+    motion = pad_motion(8, q, qd)
+    contact = estimate_contact(8, 0.0, q, motion, qd=qd)
+    # Most likely on the leading end cap (the pad's end at y = -0.005, heading 0 along +x) ...
+    assert contact.point[0] == pytest.approx(0.8, abs=1e-3)
+    assert contact.point[1] == pytest.approx(-0.005, abs=1e-3)
+    assert contact.half_length == pytest.approx(0.06)  # across the cap, not along the 22 cm pad
+    # ... and anywhere across it; the pad's outer side, which swings outward, may lead too.
+    pts = contact.candidate_points()
+    cap = pts[np.abs(pts[:, 1] + 0.005) < 1e-6]
+    assert cap[:, 0].min() == pytest.approx(0.74, abs=2e-3) and cap[:, 0].max() == pytest.approx(
+        0.86, abs=2e-3
+    )
+
+
+def test_coverage_counts_only_what_the_low_pads_passed_over():
+    wc = workcell(scenario_stub())
+    cov = CoverageMap(wc, SweepParams())
+    shape = tip_shapes(SweepParams())[2]  # the tip at 0.86 m
+    cov.mark_sweep(shape, pan_for(-0.2), pan_for(0.2))
+    fp = footprint(shape, 0.1, 0.02, tuple(range(11)))
+    band = (cov.r > fp.rho.min() - 0.02) & (cov.r < fp.rho.max() + 0.02)
+    wedge = np.abs(cov.phi) < 0.15
+    assert cov.covered[band & wedge].mean() > 0.9  # inside the swept wedge, within the tip's band
+    assert not cov.covered[cov.r < fp.rho.min() - 0.1].any()  # nearer the base: the arm was raised
+    assert not cov.covered[np.abs(cov.phi) > 0.75].any()  # beyond the wedge and the pads beside the arm
+    assert heading(pan_for(0.3)) == pytest.approx(0.3)
+
+
+def scenario_stub():
+    from worlds.scenario import Scenario
+
+    return Scenario.model_validate({"name": "stub", "task": "skin_check"})

@@ -79,6 +79,18 @@ def _print_record(record: dict[str, Any]) -> None:
                 _flag(o["broken"]),
             )
         console.print(table)
+    per_object = record.get("object_results") or []
+    if per_object:
+        table = Table(title="what the robot did per hypothesis", title_justify="left")
+        for col in ("hypothesis", "estimate (m)", "attempts", "cleared", "failures"):
+            table.add_column(col)
+        for r in per_object:
+            xy = ", ".join(f"{v:+.3f}" for v in r.get("estimate_xy", []))
+            failures = "; ".join(r.get("failures", [])) or "-"
+            table.add_row(
+                r["hypothesis"], xy, str(r["attempts"]), "yes" if r["cleared"] else "[red]no[/]", failures
+            )
+        console.print(table)
     colour = {"success": "green", "failure": "yellow", "error": "red"}[record["outcome"]]
     reason = f" ({record['reason']})" if record.get("reason") else ""
     console.print(f"outcome: [{colour}]{record['outcome']}[/]{reason}", markup=True)

@@ -334,12 +334,11 @@ class Robot:
         state = self._c.getLinkState(self.id, self._ft_link)
         origin = np.asarray(state[4])
         rot = np.asarray(self._c.getMatrixFromQuaternion(state[5])).reshape(3, 3)
-        force, torque = np.zeros(3), np.zeros(3)
-        for cp in contacts:
-            # Force on the robot: the normal on B points towards A (the robot).
-            f = cp[9] * np.asarray(cp[7]) + cp[10] * np.asarray(cp[11]) + cp[12] * np.asarray(cp[13])
-            force += f
-            torque += np.cross(np.asarray(cp[5]) - origin, f)
+        rows = np.array([(cp[9], *cp[7], cp[10], *cp[11], cp[12], *cp[13], *cp[5]) for cp in contacts])
+        # Force on the robot: the normal on B points towards A (the robot); plus both frictions.
+        f = rows[:, :1] * rows[:, 1:4] + rows[:, 4:5] * rows[:, 5:8] + rows[:, 8:9] * rows[:, 9:12]
+        force = f.sum(axis=0)
+        torque = np.cross(rows[:, 12:15] - origin, f).sum(axis=0)
         return np.concatenate([rot.T @ force, rot.T @ torque])
 
     def _read_joints(self) -> None:

@@ -54,7 +54,7 @@ from skills.motion.timing import JointTrajectory
 from skills.move import REST_SPEED
 from skills.probe import FootprintFit, Support, Touch, down_pose, fit_footprint, taxel_offset
 from skills.sweep import speed_scale, timed
-from skills.sweep_plan import ArmShape, hover_shape, pan_for
+from skills.sweep_plan import ArmShape, footprint, heading, hover_shape, pan_for
 from skills.workcell import Workcell
 
 FINGER_HANG = rm.FINGER_LENGTH - rm.FINGERTIP_PAD_SIZE[2] / 2  # TCP to the gripper body's bottom (m)
@@ -77,12 +77,13 @@ class LocalizeParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     open_width_m: float = Field(0.15, gt=0.0, le=0.16)
-    directions: int = Field(4, ge=1, le=8)  # closing-axis directions, evenly over 180 degrees
+    directions: int = Field(3, ge=1, le=8)  # closing-axis directions: along, across, then diagonals
     max_half_width: float = Field(0.06, gt=0.0)  # the size class
     min_half_width: float = Field(0.02, gt=0.0)
     approach_speed_m_s: float = Field(0.5, gt=0.0)  # planned moves above everything expected
     pad_speed_m_s: float = Field(0.1, gt=0.0)  # a soft pad towards an object (the sweep's speed)
     lower_speed_m_s: float = Field(0.15, gt=0.0)  # landing the cane tip beside an object
+    free_lower_speed_m_s: float = Field(0.35, gt=0.0)  # ... where the sweeps found the ground free
     top_speed_m_s: float = Field(0.08, gt=0.0)  # a soft pad onto a top: gentle enough for a glass
     descend_speed_m_s: float = Field(0.12, gt=0.0)  # fingertips down beside a known object
     probe_speed_m_s: float = Field(0.04, gt=0.0)  # a finger pad towards a side (slower tips light ones)
@@ -200,11 +201,15 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         touches_key: str = "/explore/probe_touches",
         rejected_key: str = "/explore/rejected",
         calibration_key: str = "/skin/calibration",
+        coverage_key: str | None = None,
     ) -> None:
         super().__init__(name)
         self.workcell = workcell
         self.params = params or LocalizeParams()
         self.bb = self.attach_blackboard_client(name)
+        self._coverage_key = coverage_key
+        if coverage_key is not None:
+            self.bb.register_key("coverage", Access.READ, remap_to=coverage_key)
         self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
         self.bb.register_key("touches", Access.WRITE, remap_to=touches_key)
         self.bb.register_key("rejected", Access.WRITE, remap_to=rejected_key)
@@ -603,11 +608,33 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return False
         low = shape.pose(pan)
         guard = GuardSpec(ALL_PADS)
-        yield _Move("lower", np.array([self._robot_q(), low]), self.params.lower_speed_m_s, guard, tool=False)
+        # Onto ground the sweeps passed over freely, and clear of every hypothesis: briskly.
+        speed = self.params.lower_speed_m_s
+        if self._free_under(shape, pan) and self._crowding([low], exclude="") <= 0.0:
+            speed = self.params.free_lower_speed_m_s
+        yield _Move("lower", np.array([self._robot_q(), low]), speed, guard, tool=False)
         assert self._result is not None
         if self._result.touched:
             yield from self._tip_rise(pan)
             return False
+        return True
+
+    def _free_under(self, shape: ArmShape, pan: float) -> bool:
+        """Whether every low pad of the shape at pan lands where the sweeps found no object."""
+        if self._coverage_key is None or not self.bb.exists("coverage"):
+            return False
+        coverage = self.bb.get("coverage")
+        if coverage is None:
+            return False
+        fp = footprint(shape, self.workcell.max_object_height, 0.0, tuple(range(11)), inset=False)
+        angle = fp.phi + heading(pan)
+        discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
+        cells = np.stack([coverage.x, coverage.y], axis=1)
+        # Covered: an object standing there would have been felt (the hypotheses are checked apart).
+        for centre, width in zip(discs, fp.width, strict=True):
+            near = np.linalg.norm(cells - centre, axis=1) <= width
+            if near.any() and not np.all(coverage.covered[near] | coverage.explained[near]):
+                return False
         return True
 
     def _tip_rise(self, pan: float) -> Iterator[_Move | _Grip]:

@@ -165,6 +165,7 @@ def explore_subtree(
             hypotheses_key=k["hypotheses_key"],
             touches_key=k["touches_key"],
             rejected_key=k["rejected_key"],
+            coverage_key=k["coverage_key"],
         )
         return PhaseClock(
             name.lower(), SimTimeout(f"{name} Budget", behaviour, budget * share), k["phases_key"]
@@ -177,7 +178,7 @@ def explore_subtree(
         sweep("Sweep", first, 0.25),
         cluster("Cluster Contacts"),
         localize("Localize", 0.3),
-        sweep("Shadow Sweep", "tips", 0.2),
+        sweep("Shadow Sweep", "tips", 0.06),
         cluster("Cluster New Contacts"),
         localize("Localize New", 0.2),
     ]

@@ -113,6 +113,7 @@ def cluster_contacts(
     free: np.ndarray | None = None,
     params: ClusterParams | None = None,
     table_z: float = 0.0,
+    apart: Sequence[Sequence[int]] = (),
 ) -> tuple[list[Hypothesis], list[int]]:
     """Object hypotheses from contacts, and each contact's hypothesis index (-1: noise).
 
@@ -122,6 +123,8 @@ def cluster_contacts(
         free: (n,) cells the sweeps passed over freely; None when unknown.
         params: settings.
         table_z: the table's height (heights are reported above it).
+        apart: groups of contact indices that must not share a hypothesis (the robot probed
+            them as one object and found none there: they touched different ones).
     """
     params = params or ClusterParams()
     free = np.zeros(len(cells), dtype=bool) if free is None else np.asarray(free, dtype=bool)
@@ -150,12 +153,13 @@ def cluster_contacts(
         top = max(assignment) + 1 if assignment else 0
         for i in loose:
             assignment[i] = top  # one more cluster, split by consistency below
-    hypotheses, final = _hypotheses(contacts, cells, masks, assignment, params, table_z)
+    rivals = {i: k for k, group in enumerate(apart) for i in group}
+    hypotheses, final = _hypotheses(contacts, cells, masks, assignment, params, table_z, rivals)
     return hypotheses, final
 
 
-def _hypotheses(contacts, cells, masks, assignment, params, table_z):
-    """One hypothesis per cluster that contacts joined; near ones merged."""
+def _hypotheses(contacts, cells, masks, assignment, params, table_z, rivals):
+    """One hypothesis per cluster that contacts joined; near ones merged (never rivals)."""
     groups: dict[int, list[int]] = {}
     for i, k in enumerate(assignment):
         if k >= 0:
@@ -163,7 +167,7 @@ def _hypotheses(contacts, cells, masks, assignment, params, table_z):
     raw = []
     for cluster in groups.values():
         # Contacts whose possible centres do not overlap cannot have touched one object.
-        for members in _consistent(cluster, masks, params.min_cells):
+        for members in _consistent(cluster, masks, params.min_cells, rivals):
             common = np.logical_and.reduce(masks[members])
             if common.sum() < params.min_cells:  # no single place explains them all: the best-agreed one
                 region = masks[members].sum(axis=0)
@@ -176,6 +180,8 @@ def _hypotheses(contacts, cells, masks, assignment, params, table_z):
     for members, common in sorted(raw, key=lambda r: -len(r[0])):
         centre = cells[common].mean(axis=0)
         for j, (m2, c2) in enumerate(merged):
+            if _rivals(m2, members, rivals):
+                continue
             if np.linalg.norm(cells[c2].mean(axis=0) - centre) < params.merge_m:
                 both = c2 & common
                 merged[j] = (m2 + members, both if both.sum() >= params.min_cells else c2 | common)
@@ -190,15 +196,27 @@ def _hypotheses(contacts, cells, masks, assignment, params, table_z):
     return hypotheses, final
 
 
-def _consistent(members: list[int], masks: np.ndarray, min_cells: int) -> list[list[int]]:
+def _rivals(a: list[int], b: list[int], rivals: dict[int, int]) -> bool:
+    """Whether two groups of contacts hold two known to have touched different objects."""
+    mine = {rivals[i] for i in a if i in rivals}
+    return any(rivals.get(i) in mine for i in b)
+
+
+def _consistent(
+    members: list[int], masks: np.ndarray, min_cells: int, rivals: dict[int, int] | None = None
+) -> list[list[int]]:
     """Split contacts into groups that one object can explain: a common region of possible centres.
 
     The most telling contacts (the smallest supports) first; each joins the first group it
-    still shares at least `min_cells` possible centres with, or starts a new one.
+    still shares at least `min_cells` possible centres with and holds none of its rivals,
+    or starts a new one.
     """
+    rivals = rivals or {}
     groups: list[tuple[list[int], np.ndarray]] = []
     for i in sorted(members, key=lambda i: int(masks[i].sum())):
         for k, (group, common) in enumerate(groups):
+            if _rivals(group, [i], rivals):
+                continue
             both = common & masks[i]
             if both.sum() >= min_cells:
                 groups[k] = ([*group, i], both)
@@ -264,8 +282,12 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
 
     Reads: `contacts_key` (list[Contact]), `coverage_key` (CoverageMap), and the hypotheses
     already on `hypotheses_key`: localized ones are kept, and contacts they explain (within
-    `explained_m` of their footprint) are not clustered again.
-    Writes: `hypotheses_key` (list[Hypothesis]), `labels_key` (cluster index per contact, -1 noise).
+    `explained_m` of their footprint) are not clustered again. `rejected_key`: names of
+    hypotheses probing found nothing at; their contacts touched different objects (they
+    are not grouped together again), or, a lone contact, nothing worth probing again.
+    Writes: `hypotheses_key` (list[Hypothesis]), `labels_key` (cluster index per contact, -1 noise),
+    `members_key` (which contacts each hypothesis came from, and what rejections taught).
+    Names are never reused, so a rejected name means one group of contacts.
     """
 
     def __init__(
@@ -278,16 +300,22 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
         labels_key: str = "/explore/contact_clusters",
         table_z: float = 0.0,
         explained_m: float = 0.03,
+        rejected_key: str = "/explore/rejected",
+        members_key: str | None = None,
+        max_height: float | None = None,
     ) -> None:
         super().__init__(name)
         self.params = params or ClusterParams()
         self.table_z = table_z
         self.explained_m = explained_m
+        self.max_height = max_height  # a touch entirely above the tallest object's top is no object
         self.bb = self.attach_blackboard_client(name)
         self.bb.register_key("contacts", Access.READ, remap_to=contacts_key)
         self.bb.register_key("coverage", Access.READ, remap_to=coverage_key)
         self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
         self.bb.register_key("labels", Access.WRITE, remap_to=labels_key)
+        self.bb.register_key("rejected", Access.READ, remap_to=rejected_key)
+        self.bb.register_key("members", Access.WRITE, remap_to=members_key or f"{labels_key}_members")
 
     def update(self) -> Status:
         contacts = list(self.bb.get("contacts") or []) if self.bb.exists("contacts") else []
@@ -299,13 +327,26 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
             self.bb.hypotheses, self.bb.labels = kept, [-1] * len(contacts)
             return Status.SUCCESS
         cells = np.stack([coverage.x, coverage.y], axis=1)
+        memory = self._learn()
+        dropped = set(memory["dropped"])
         fresh = [
-            i for i, c in enumerate(contacts) if not any(_explains(h, c, self.explained_m) for h in kept)
+            i
+            for i, c in enumerate(contacts)
+            if i not in dropped
+            and not self._too_high(c)
+            and not any(_explains(h, c, self.explained_m) for h in kept)
         ]
+        where = {i: j for j, i in enumerate(fresh)}
+        apart = [[where[i] for i in group if i in where] for group in memory["apart"]]
         hypotheses, assignment = cluster_contacts(
-            [contacts[i] for i in fresh], cells, coverage.free, self.params, self.table_z
+            [contacts[i] for i in fresh],
+            cells,
+            coverage.free,
+            self.params,
+            self.table_z,
+            [group for group in apart if len(group) > 1],
         )
-        used = {h.name for h in kept}
+        used = {h.name for h in kept} | set(memory["used"])
         renamed = []
         n = 0
         for h in hypotheses:
@@ -322,11 +363,39 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
         for j, i in enumerate(fresh):
             if assignment[j] >= 0:
                 labels[i] = len(kept) + assignment[j]
+        groups = {
+            h.name: [i for j, i in enumerate(fresh) if assignment[j] == k] for k, h in enumerate(renamed)
+        }
+        memory["groups"] = {**memory["groups"], **groups}
+        memory["used"] = sorted(used)
+        self.bb.members = memory
         self.bb.hypotheses = kept + renamed
         self.bb.labels = labels
         listed = ", ".join(names)
         self.feedback_message = f"{len(renamed)} new from {len(fresh)} contacts, {len(kept)} known: {listed}"
         return Status.SUCCESS
+
+    def _too_high(self, contact: Contact) -> bool:
+        if self.max_height is None:
+            return False
+        lowest = float(contact.candidate_points()[:, 2].min())
+        return lowest > self.table_z + self.max_height + 0.02
+
+    def _learn(self) -> dict:
+        """What earlier passes left (their groups) and what probing them taught (rejections)."""
+        memory = self.bb.get("members") if self.bb.exists("members") else None
+        memory = dict(memory or {"groups": {}, "apart": [], "dropped": [], "used": [], "learnt": []})
+        rejected = list(self.bb.get("rejected") or []) if self.bb.exists("rejected") else []
+        for name in rejected:
+            if name in memory["learnt"] or name not in memory["groups"]:
+                continue
+            group = memory["groups"][name]
+            if len(group) > 1:
+                memory["apart"] = [*memory["apart"], list(group)]
+            else:
+                memory["dropped"] = [*memory["dropped"], *group]
+            memory["learnt"] = [*memory["learnt"], name]
+        return memory
 
 
 def _explains(h: Hypothesis, contact: Contact, margin: float) -> bool:

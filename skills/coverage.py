@@ -99,6 +99,30 @@ class CoverageMap:
                 self.covered |= hit
         return new
 
+    def mark_reaches(self, shapes: list[ArmShape], pan: float) -> int:
+        """Cover what the shapes' low discs passed over at one pan (a reach changed, the base still).
+
+        `shapes` are samples of the travelled stretch, closer than the discs are wide.
+        """
+        new = 0
+        cells = np.stack([self.x, self.y], axis=1)
+        for strict in (False, True):
+            hit = np.zeros(len(self.x), dtype=bool)
+            for shape in shapes:
+                fp = self._footprint(shape, strict)
+                if len(fp.rho) == 0:
+                    continue
+                angle = fp.phi + heading(pan)
+                discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
+                d = np.linalg.norm(cells[:, None, :] - discs[None, :, :], axis=2)
+                hit |= (d <= fp.width[None, :]).any(axis=1)
+            if strict:
+                self.free |= hit
+            else:
+                new = int((hit & ~self.covered).sum())
+                self.covered |= hit
+        return new
+
     def explain(self, points: list[tuple[float, float, float]]) -> None:
         """Cells this close to a felt point belong to the object felt there."""
         if self.params.explained_m <= 0:

@@ -97,6 +97,8 @@ class LocalizeParams(BaseModel):
     tip_wrist_z: float = Field(0.085, gt=0.05)  # the cane tip's wrist height (m)
     hypothesis_margin_m: float = Field(0.02, ge=0.0)  # others are grown by this for planning
     budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
+    crowding_tolerance_m: float = Field(0.005, ge=0.0)  # into the 1 cm margin kept around others
+    duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
 
 
 @dataclass
@@ -256,9 +258,14 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             (h for h in self._hypotheses() if not h.localized), key=lambda h: math.hypot(*h.position)
         )
         names = [h.name for h in todo]
+        p = self.params
         for name in names:
             current = next((h for h in self._hypotheses() if h.name == name), None)
             if current is None:
+                continue
+            if any(_inside(current.position, h, p.duplicate_m) for h in self._hypotheses() if h.localized):
+                # what felt it was the object now localized around it: nothing more to probe
+                self.bb.hypotheses = [h for h in self._hypotheses() if h.name != name]
                 continue
             assert self._robot is not None
             self._hypothesis_start = self._robot.time
@@ -473,8 +480,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 ArmShape("tip", R, p.tip_wrist_z).pose(pan_for(arm)) for R in np.arange(start, along, 0.02)
             ]
             lines.append((self._crowding(poses, h.name), lateral, arm, u, along, start, end))
-        lines.sort(key=lambda line: line[0] > 0)  # the clear ones first, in order of preference
-        if not lines or lines[0][0] > 0:
+        tolerance = p.crowding_tolerance_m
+        lines.sort(key=lambda line: line[0] > tolerance)  # the clear ones first, in order of preference
+        if not lines or lines[0][0] > tolerance:
             self.feedback_message = f"{h.name}: other hypotheses stand in the way of every approach"
             return "blocked"
         for _crowded, _lateral, arm, u, _along, start, end in lines[:3]:
@@ -489,6 +497,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             yield _Move("extend", path, p.pad_speed_m_s, GuardSpec(ALL_PADS), tool=False)
             result = self._result
             assert result is not None
+            self._mark_travelled(reaches, end, result, pan)
             if result.touched and result.reason.startswith(f"pad {PAD8} "):
                 pad = pad_poses(result.snap.q, self._base())[PAD8]
                 s_in = (
@@ -501,6 +510,22 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 return u, s_in, pan
             yield from self._tip_rise(pan)
         return None
+
+    def _mark_travelled(self, reaches: np.ndarray, end: float, result: _Result, pan: float) -> None:
+        """The stretch the cane tip extended over freely is ground the sweeps now know (negative
+        evidence for the clustering: no object centre there)."""
+        coverage = self.bb.get("coverage") if self._coverage_key and self.bb.exists("coverage") else None
+        if coverage is None:
+            return
+        stop = end
+        if result.touched:
+            shape = self._tip_at(result.snap.q)
+            if shape is None:
+                return
+            stop = shape.a
+        travelled = [float(r) for r in reaches if r <= stop] + ([stop] if not result.touched else [])
+        if travelled:
+            coverage.mark_reaches([ArmShape("tip", R, self.params.tip_wrist_z) for R in travelled], pan)
 
     def _mid_half(self) -> float:
         return 0.5 * (self.params.min_half_width + self.params.max_half_width)
@@ -981,6 +1006,14 @@ def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard
         return guard(snap) if guard is not None else None
 
     return check
+
+
+def _inside(point: tuple[float, float], h: Hypothesis, margin: float) -> bool:
+    """Whether a point lies within h's footprint grown by margin."""
+    c, s = math.cos(h.yaw), math.sin(h.yaw)
+    dx, dy = point[0] - h.position[0], point[1] - h.position[1]
+    along, across = abs(dx * c + dy * s), abs(-dx * s + dy * c)
+    return along <= h.size[0] / 2 + margin and across <= h.size[1] / 2 + margin
 
 
 def _known_world(workcell: Workcell, robot: Robot) -> CollisionModel:

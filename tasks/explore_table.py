@@ -155,6 +155,9 @@ def explore_subtree(
             hypotheses_key=k["hypotheses_key"],
             labels_key=k["labels_key"],
             table_z=workcell.table_height,
+            rejected_key=k["rejected_key"],
+            members_key=k.get("members_key", f"{k['labels_key']}_members"),
+            max_height=workcell.max_object_height,
         )
 
     def localize(name: str, share: float) -> py_trees.behaviour.Behaviour:

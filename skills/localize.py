@@ -98,6 +98,12 @@ class LocalizeParams(BaseModel):
     hypothesis_margin_m: float = Field(0.02, ge=0.0)  # others are grown by this for planning
     budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
     crowding_tolerance_m: float = Field(0.005, ge=0.0)  # into the 1 cm margin kept around others
+    max_crowding_m: float = Field(0.05, ge=0.0)  # into a hypothesis not localized yet (its extent is a guess)
+    poke_width_m: float = Field(0.01, ge=0.0)  # the fingers nearly closed to land on a top
+    tip_top_speed_m_s: float = Field(0.05, gt=0.0)  # closed fingertips down onto a top
+    landing_step_m: float = Field(0.05, gt=0.0)  # apart along the doubtful line, looking for a top
+    landing_probe_m: float = Field(0.03, gt=0.0)  # either side of the first landing
+    min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
 
 
@@ -258,14 +264,22 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             (h for h in self._hypotheses() if not h.localized), key=lambda h: math.hypot(*h.position)
         )
         names = [h.name for h in todo]
+        deferred: set[str] = set()
         p = self.params
-        for name in names:
+        while names:
+            name = names.pop(0)
             current = next((h for h in self._hypotheses() if h.name == name), None)
             if current is None:
                 continue
-            if any(_inside(current.position, h, p.duplicate_m) for h in self._hypotheses() if h.localized):
+            if self._duplicate(current.position, p.duplicate_m):
                 # what felt it was the object now localized around it: nothing more to probe
                 self.bb.hypotheses = [h for h in self._hypotheses() if h.name != name]
+                continue
+            lines = self._lines(current)
+            if names and name not in deferred and (not lines or lines[0][0] > p.crowding_tolerance_m):
+                # others not localized yet crowd every approach: after them, they are known
+                deferred.add(name)
+                names.append(name)
                 continue
             assert self._robot is not None
             self._hypothesis_start = self._robot.time
@@ -274,12 +288,18 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             hypotheses = [h for h in self._hypotheses() if h.name != name]
             if found is None:
                 self.bb.rejected = [*self.bb.rejected, current.name]
+            elif found.localized and self._duplicate(found.position, 0.0):
+                pass  # the probes met an object localized already (in front of this one): not this one
             else:
                 hypotheses.append(found)
             hypotheses.sort(key=lambda h: h.name)
             self.bb.hypotheses = hypotheses
             self._sync_obstacles()
         yield from self._rise_clear()
+
+    def _duplicate(self, position: tuple[float, float], margin: float) -> bool:
+        """Whether a position lies within the outline of an object localized already."""
+        return any(_inside(position, h, margin) for h in self._hypotheses() if h.localized)
 
     def _over_budget(self) -> bool:
         assert self._robot is not None
@@ -288,10 +308,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
     def _localize(self, h: Hypothesis) -> Iterator[_Move | _Grip]:
         """Probe one hypothesis; returns the refined hypothesis, or None if nothing was found."""
         p = self.params
-        z0 = self.workcell.table_height
         near = yield from self._near_side(h)
-        if near == "blocked":  # keep what the sweep believed; the planner keeps clear of it
-            return h
+        if near == "blocked":  # the arm cannot come low along any line: the gripper, from above
+            return (yield from self._from_above(h))
         if near is None:
             yield from self._rise_clear()
             return None
@@ -312,10 +331,25 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return h.with_(
                 position=(float(centre[0]), float(centre[1])), localized=True, confidence=0.3, probes=1
             )
+        return (yield from self._fingers(h, centre, supports, top, math.atan2(u[1], u[0])))
+
+    def _fingers(
+        self, h: Hypothesis, centre: np.ndarray, supports: list[Support], top: float | None, yaw0: float
+    ) -> Iterator[_Move | _Grip]:
+        """Taxel straddles around centre in up to `directions` closing directions, then the fit.
+
+        `top`: the top's z if something felt it; unknown, the fingers come down from above the
+        tallest object expected and probe low.
+        """
+        p = self.params
+        z0 = self.workcell.table_height
+        low = z0 + p.table_clearance_m + TIP_BELOW_TCP + 0.004
+        z_probe = max(top - p.probe_below_top_m, low) if top is not None else low + 0.02
+        height = top - z0 if top is not None else None
+        if top is None:
+            top = z0 + self.workcell.max_object_height
         yield _Grip("open", p.open_width_m)
         touches: list[Touch] = []
-        z_probe = max(top - p.probe_below_top_m, z0 + p.table_clearance_m + TIP_BELOW_TCP + 0.004)
-        yaw0 = math.atan2(u[1], u[0])
         # Along the line first: the near side and the size class put the object between the fingers.
         order = [0.0, math.pi / 2] + [
             math.pi / 2 + k * math.pi / p.directions for k in range(1, p.directions - 1)
@@ -324,7 +358,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         # The first straddle, along the line, is safe wherever the object is across it; slide
         # across until the taxels say the fingers' strip runs through the middle of the outline.
         if not (yield from self._move_above(centre, yaw0)):
-            return h.with_(position=(float(centre[0]), float(centre[1])), height=top - z0, localized=True)
+            return h.with_(position=(float(centre[0]), float(centre[1])), height=height, localized=True)
         for k, turn in enumerate(order):
             if self._over_budget():
                 break
@@ -366,7 +400,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     break
         yield from self._rise(top + 0.04 + TIP_BELOW_TCP)
         fit = fit_footprint(touches, tuple(centre), supports)
-        return self._refined(h, fit, centre, top - z0, len(touches) + 2)
+        return self._refined(h, fit, centre, height, len(touches) + len(supports))
 
     def _straddle(
         self,
@@ -432,12 +466,13 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         return reach + abs(offset) + 0.008 < half
 
     def _refined(
-        self, h: Hypothesis, fit: FootprintFit | None, centre: np.ndarray, height: float, n: int
+        self, h: Hypothesis, fit: FootprintFit | None, centre: np.ndarray, height: float | None, n: int
     ) -> Hypothesis:
+        height = float(height) if height is not None else h.height
         if fit is None:  # too few touches for a shape: the near side and the top pin it down
             return h.with_(
                 position=(float(centre[0]), float(centre[1])),
-                height=float(height),
+                height=height,
                 localized=True,
                 probes=n,
                 confidence=max(h.confidence, 0.6),
@@ -448,7 +483,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             position=fit.center,
             size=fit.size,
             yaw=fit.yaw,
-            height=float(height),
+            height=height,
             shape=fit.shape,
             localized=True,
             probes=n,
@@ -463,29 +498,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         Returns (line direction u, the near side's offset along u, the pan), or None.
         """
         p = self.params
-        c = np.array(h.position, dtype=float)
-        r = float(np.linalg.norm(c))
-        unc = max(h.uncertainty) + 0.01
-        lines = []
-        for lateral in (PAD8_LATERAL, 0.06, 0.16, 0.035, 0.185):
-            if r <= lateral:
-                continue
-            arm = math.atan2(c[1], c[0]) - math.asin(lateral / r)
-            u = np.array([math.cos(arm), math.sin(arm)])
-            along = float(c @ u)
-            start = max(0.3, along - unc - p.max_half_width - PAD8_RADIUS - 0.02)
-            end = min(1.15, along + unc + 0.02)
-            # The arm must land and extend clear of the other hypotheses (they are in the way).
-            poses = [
-                ArmShape("tip", R, p.tip_wrist_z).pose(pan_for(arm)) for R in np.arange(start, along, 0.02)
-            ]
-            lines.append((self._crowding(poses, h.name), lateral, arm, u, along, start, end))
-        tolerance = p.crowding_tolerance_m
-        lines.sort(key=lambda line: line[0] > tolerance)  # the clear ones first, in order of preference
-        if not lines or lines[0][0] > tolerance:
+        lines = self._lines(h)
+        if not lines:
             self.feedback_message = f"{h.name}: other hypotheses stand in the way of every approach"
             return "blocked"
-        for _crowded, _lateral, arm, u, _along, start, end in lines[:3]:
+        for _crowded, arm, u, start, end in lines[:3]:
             if self._over_budget():
                 break
             pan = pan_for(arm)
@@ -510,6 +527,39 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 return u, s_in, pan
             yield from self._tip_rise(pan)
         return None
+
+    def _lines(self, h: Hypothesis) -> list[tuple[float, float, np.ndarray, float, float]]:
+        """The approach lines to try: (crowding, arm heading, direction, start and end reach).
+
+        The arm must land and extend clear of the objects localized so far (they would be
+        touched first); hypotheses not yet localized may be nearer or further than believed,
+        so a line may reach into their believed extent, up to `max_crowding_m`. The clear
+        lines first, in order of preference, then the least crowded.
+        """
+        p = self.params
+        c = np.array(h.position, dtype=float)
+        r = float(np.linalg.norm(c))
+        unc = max(h.uncertainty) + 0.01
+        lines = []
+        for rank, lateral in enumerate((PAD8_LATERAL, 0.06, 0.16, 0.035, 0.185)):
+            if r <= lateral:
+                continue
+            arm = math.atan2(c[1], c[0]) - math.asin(lateral / r)
+            u = np.array([math.cos(arm), math.sin(arm)])
+            along = float(c @ u)
+            start = max(0.3, along - unc - p.max_half_width - PAD8_RADIUS - 0.02)
+            end = min(1.15, along + unc + 0.02)
+            poses = [
+                ArmShape("tip", R, p.tip_wrist_z).pose(pan_for(arm)) for R in np.arange(start, along, 0.02)
+            ]
+            if self._crowding(poses, h.name, localized_only=True) > p.crowding_tolerance_m:
+                continue
+            crowded = self._crowding(poses, h.name)
+            if crowded <= p.max_crowding_m:
+                lines.append((rank, crowded, arm, u, start, end))
+        clear = [line for line in lines if line[1] <= p.crowding_tolerance_m]
+        rest = sorted((line for line in lines if line[1] > p.crowding_tolerance_m), key=lambda line: line[1])
+        return [line[1:] for line in clear + rest]
 
     def _mark_travelled(self, reaches: np.ndarray, end: float, result: _Result, pan: float) -> None:
         """The stretch the cane tip extended over freely is ground the sweeps now know (negative
@@ -581,9 +631,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         yield from self._tip_rise(float(self._robot_q()[0]))
         return support
 
-    def _crowding(self, poses: list[np.ndarray], exclude: str) -> float:
+    def _crowding(self, poses: list[np.ndarray], exclude: str, localized_only: bool = False) -> float:
         """How far the low pads of these poses would reach into the other hypotheses (m; 0: clear)."""
-        others = [x for x in self._hypotheses() if x.name != exclude]
+        others = [x for x in self._hypotheses() if x.name != exclude and (x.localized or not localized_only)]
         if not others or not poses:
             return 0.0
         centres = np.array([x.position for x in others])
@@ -680,6 +730,97 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
 
     def _tip_hover(self, shape: ArmShape) -> ArmShape:
         return hover_shape(shape, self._z_clear - self.workcell.table_height, 0.3)
+
+    # -- from above: the fingertips --------------------------------------------------------------
+    def _from_above(self, h: Hypothesis) -> Iterator[_Move | _Grip]:
+        """Localize h with the gripper alone, for an object the low arm cannot reach along any line.
+
+        The closed fingertips come down slowly, guarded by the wrist's wrench, at points along
+        the line the centre is least sure of (the middle first, then out to the doubt), until
+        they land on the top: a landing straight down cannot tip or push anything (pad 10 is
+        too high on the gripper to push a light bottle's side gently, the taxels face inwards).
+        Two more landings either side along the line tell where the top's middle is; then the
+        taxel straddles as for any other. Returns the refined hypothesis, None if no landing
+        met a top, h if no point could be tried.
+        """
+        p = self.params
+        self._sync_obstacles(exclude=h.name)  # the moves come down onto it
+        axis = np.array(h.axis, dtype=float)
+        axis /= max(float(np.linalg.norm(axis)), 1e-9)
+        perp = np.array([-axis[1], axis[0]])
+        yaw = float(math.atan2(axis[1], axis[0]))  # the fingers close along the doubtful line
+        guess = np.array(h.position, dtype=float)
+        reach = max(h.uncertainty[0], p.landing_step_m)
+        offsets = [(0.0, 0.0)]
+        for k in range(1, int(reach / p.landing_step_m + 0.5) + 1):
+            offsets += [(k * p.landing_step_m, 0.0), (-k * p.landing_step_m, 0.0)]
+        offsets += [(0.0, p.landing_step_m * 0.6), (0.0, -p.landing_step_m * 0.6)]
+        hit, top, tried = None, None, 0
+        for along, across in offsets:
+            if self._over_budget():
+                break
+            point = guess + along * axis + across * perp
+            if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
+                continue  # that is another object's top
+            tried += 1
+            top = yield from self._tip_top(point, yaw, None, h)
+            if top is not None:
+                hit = point
+                break
+        if hit is None:
+            yield from self._rise_clear()
+            return None if tried else h
+        # Where along the line the top reaches: a landing either side of the first.
+        landed = [0.0]
+        for side in (1.0, -1.0):
+            if self._over_budget():
+                break
+            again = yield from self._tip_top(hit + side * p.landing_probe_m * axis, yaw, top, h)
+            if again is not None:
+                landed.append(side * p.landing_probe_m)
+        centre = hit + float(np.mean(landed)) * axis
+        return (yield from self._fingers(h, centre, [], top, yaw))
+
+    def _tip_top(
+        self, point: np.ndarray, yaw: float, known_top: float | None, h: Hypothesis
+    ) -> Iterator[_Move | _Grip]:
+        """The closed fingertips lowered onto a top at point; the top's z, or None.
+
+        Nothing soft reaches down there (pad 10's shell ends above the bare gripper body) and
+        the fingertips' flat ends carry no taxels: the wrist's wrench stops the descent at the
+        first touch, a stiff contact that stops the arm where it met the top. Quickly down to
+        the highest top there can be (or just above a top known), then slowly to the lowest.
+        """
+        p = self.params
+        z0 = self.workcell.table_height
+        if self._robot is not None and self._robot.sense().gripper_width > p.poke_width_m + 0.005:
+            yield _Grip("close", p.poke_width_m)
+        if not (yield from self._move_above(point, yaw)):
+            return None
+        if known_top is None:
+            highest = z0 + self.workcell.max_object_height + 0.01
+            least = h.min_height if h.min_height is not None else 0.0
+            lowest = z0 + max(least, p.min_top_m) - 0.01
+        else:
+            highest, lowest = known_top + 0.015, known_top - 0.02
+        guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
+        yield from self._line_to(np.array([*point, highest + TIP_BELOW_TCP]), p.rise_speed_m_s, "down", guard)
+        result = self._result
+        assert result is not None
+        if not result.touched:
+            yield from self._line_to(
+                np.array([*point, lowest + TIP_BELOW_TCP]), p.tip_top_speed_m_s, "top", guard
+            )
+            result = self._result
+            assert result is not None
+        top = None
+        if result.touched and result.reason.startswith("wrench"):
+            top = float(self._tcp(result.snap)[2, 3] - TIP_BELOW_TCP)
+            # Off the top first, the wrench still loaded by it: a wrench guard would stop at once.
+            up = self._tcp(result.snap)[:3, 3] + np.array([0.0, 0.0, 0.02])
+            yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)
+        self.feedback_message = f"top: {result.reason or 'nothing'}"
+        return top
 
     # -- gripper probes --------------------------------------------------------------------------
     def _slide(
@@ -855,14 +996,16 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         guard = guard if guard is not None else GuardSpec(ALL_PADS, wrench_force_n=15.0)
         yield _Move(what, _decimate(line.path, self._base()), speed, guard, taxel_n=taxel_n)
 
-    def _sync_obstacles(self) -> None:
-        """Every hypothesis as a box the planner keeps clear of."""
+    def _sync_obstacles(self, exclude: str | None = None) -> None:
+        """Every hypothesis (but `exclude`, being touched) as a box the planner keeps clear of."""
         assert self._world is not None
         for o in self._world.obstacles:
             if o.name.startswith("hypothesis "):
                 self._world.remove_obstacle(o.name)
         z0 = self.workcell.table_height
         for h in self._hypotheses():
+            if h.name == exclude:
+                continue
             box = h.obstacle(self.params.hypothesis_margin_m, self.workcell.max_object_height, z0)
             self._world.add_obstacle(box.__class__(f"hypothesis {h.name}", box.center, box.size, box.yaw))
 

@@ -17,6 +17,7 @@ from worlds.scenario import Scenario, sample
 
 REACH_MIN, REACH_MAX = 0.35, 1.15  # objects must stand where the arm's pads and gripper can get them
 PLACEMENT_TRIES = 2000
+TABLE_EDGE_MARGIN_M = 0.01  # an object overhanging the edge falls at the lightest touch
 
 
 class PlacementError(ValueError):
@@ -112,6 +113,13 @@ def _build_bin(client: BulletClient, scenario: Scenario) -> int:
     )
 
 
+def _on_table(scenario: Scenario, p: np.ndarray, r: float) -> bool:
+    """Whether a footprint of bounding radius r at p stands wholly on the top (1 cm in)."""
+    t = scenario.world.table
+    half = np.asarray(t.size) / 2 - TABLE_EDGE_MARGIN_M - r
+    return bool(np.all(np.abs(p - np.asarray(t.center)) <= half))
+
+
 def _sample_positions(scenario: Scenario, radii: list[float], rng: np.random.Generator) -> list[np.ndarray]:
     """Rejection-sample positions in the region: spaced, reachable, each footprint on the table."""
     region = scenario.world.region
@@ -121,7 +129,7 @@ def _sample_positions(scenario: Scenario, radii: list[float], rng: np.random.Gen
         for _ in range(PLACEMENT_TRIES):
             p = np.array([rng.uniform(*region.x), rng.uniform(*region.y)])
             reach = float(np.hypot(*p))
-            if not REACH_MIN + r <= reach <= REACH_MAX - r:
+            if not REACH_MIN + r <= reach <= REACH_MAX - r or not _on_table(scenario, p, r):
                 continue
             if all(np.linalg.norm(p - q) >= spacing for q in placed):
                 placed.append(p)

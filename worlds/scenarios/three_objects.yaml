@@ -12,7 +12,7 @@ robot:
 world:
   table: {size: [1.2, 0.9], height: 0.0}
   bin: {position: [-0.1, 0.8], size: [0.4, 0.3, 0.15]}
-  region: {x: [0.45, 1.0], y: [-0.45, 0.45]}   # where objects may stand
+  region: {x: [0.45, 0.98], y: [-0.38, 0.38]}  # where objects may stand (footprints stay on the table)
   min_spacing: 0.15
   objects:
     - {shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}

@@ -130,6 +130,7 @@ UPPER_ARM_Z = 0.176  # the upper arm tube's offset along the shoulder axis
 FOREARM_Z = 0.045
 UPPER_ARM_R, FOREARM_R, WRIST_R = 0.06, 0.045, 0.045
 PAD_THICKNESS = 0.015
+GRIPPER_BOTTOM_PAD = 0.0075  # pad 10's layer below the gripper body (m)
 
 
 def _tube_pads(first: int, parent: str, x0: float, x1: float, z: float, radius: float) -> list[Pad]:
@@ -248,8 +249,12 @@ def _pads() -> list[Pad]:
     pads += _tube_pads(4, "forearm_link", 0.045, a3 + 0.02, FOREARM_Z, FOREARM_R + t)
     pads.append(Pad(8, "wrist_1_link", segment((0, 0, -0.005), (0, 0, d4 + 0.045), WRIST_R + t)))
     pads.append(Pad(9, "wrist_2_link", segment((0, 0, -0.005), (0, 0, d5 + 0.045), WRIST_R + t)))
+    # Pad 10 wraps the gripper body's sides and its bottom, between the fingers: a top met
+    # from above is felt softly there instead of by a rigid body against the motors.
     bx, by, bz = GRIPPER_BODY_SIZE
-    pads.append(Pad(10, "gripper_body", Shape("box", (bx + 2 * t, by + 2 * t, bz * 0.7), (0, 0, bz * 0.4))))
+    top, bottom = 0.05 * bz, bz + GRIPPER_BOTTOM_PAD
+    shell = Shape("box", (bx + 2 * t, by + 2 * t, bottom - top), (0, 0, (top + bottom) / 2))
+    pads.append(Pad(10, "gripper_body", shell))
     return pads
 
 

@@ -251,9 +251,9 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
   <link name="pad_10">
-    <inertial><origin xyz="0 0 0.056" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="0.0001875" ixy="0" ixz="0" iyy="0.0001875" iyz="0" izz="0.0001875"/></inertial>
-    <visual><origin xyz="0 0 0.056" rpy="0 0 0"/><geometry><box size="0.105 0.15 0.098"/></geometry><material name="pad"/></visual>
-    <collision><origin xyz="0 0 0.056" rpy="0 0 0"/><geometry><box size="0.105 0.15 0.098"/></geometry></collision>
+    <inertial><origin xyz="0 0 0.07725" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="0.0001875" ixy="0" ixz="0" iyy="0.0001875" iyz="0" izz="0.0001875"/></inertial>
+    <visual><origin xyz="0 0 0.07725" rpy="0 0 0"/><geometry><box size="0.105 0.15 0.1405"/></geometry><material name="pad"/></visual>
+    <collision><origin xyz="0 0 0.07725" rpy="0 0 0"/><geometry><box size="0.105 0.15 0.1405"/></geometry></collision>
   </link>
   <joint name="pad_10_joint" type="fixed">
     <parent link="gripper_body"/><child link="pad_10"/>

@@ -59,3 +59,36 @@ def test_pads_are_sampled_at_25_hz_with_a_lag():
     base = values[0]
     first = values[changes[changes > 24][0]] - base
     assert 0 < first < 10.0 and values[-1] - base == pytest.approx(10.0, rel=1e-3)
+
+
+def test_a_top_met_by_the_gripper_body_from_above_is_felt_by_pad_10_softly():
+    """Pad 10 wraps the gripper body's bottom: a post between the open fingers presses it, not the body."""
+    from robots import model as rm
+    from robots.kinematics import ik_closest
+    from robots.snapshot import MotionState
+    from skills.grasp_plan import down_pose, reference_q
+    from skills.motion.timing import time_path
+
+    pad_bottom = rm.FINGER_LENGTH - rm.FINGERTIP_PAD_SIZE[2] / 2 - rm.GRIPPER_BOTTOM_PAD  # above the TCP
+    top, xy = 0.15, (0.7, 0.0)
+    above = ik_closest(down_pose((*xy, top - pad_bottom + 0.01), 0.0), reference_q(xy))
+    pressed = ik_closest(down_pose((*xy, top - pad_bottom - 0.004), 0.0), above)
+    bench = Bench(q0=above)
+    try:
+        bench.robot.set_gripper(0.15)
+        bench.step(1.0)
+        post = bench.box((0.01, 0.01, top / 2), (*xy, top / 2))
+        rest = bench.robot.sense().pad_pressure.copy()
+        bench.robot.execute(time_path([above, pressed], speed_scale=0.05))
+        bench.step(3.0)
+        rise = bench.robot.sense().pad_pressure - rest
+        motion = bench.robot.sense().motion
+        touched = {bench.robot.link_name(cp[4]) for cp in bench.client.getContactPoints(bodyA=post)}
+        force = sum(cp[9] for cp in bench.client.getContactPoints(bodyA=post))
+    finally:
+        bench.close()
+    assert touched == {"pad_10"}
+    assert rise[10] > 10 * SkinParams().noise_std and np.all(np.abs(np.delete(rise, 10)) < 5)
+    # 4 mm into the soft layer: tens of newtons; the rigid body there would press to a protective stop
+    assert 3.0 < force < 80.0 and motion.state is MotionState.DONE
+    assert rise[10] == pytest.approx(SkinParams().gain * force, rel=0.2)

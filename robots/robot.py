@@ -25,6 +25,7 @@ from robots.urdf import URDF_PATH
 _ARM_FORCES = list(rm.MAX_TORQUE)
 _ARM_KP = [0.6] * 6
 _ARM_KD = [1.0] * 6
+PROTECTIVE_RELEASE_N = 20.0  # a motion started while pressing is stopped if the force grows this much
 GRIP_LINKS = ("left_finger", "right_finger", "left_fingertip", "right_fingertip")
 
 
@@ -145,6 +146,8 @@ class Robot:
         self._traj_start = 0.0
         self._guard: Guard | None = None
         self._motion = MotionStatus()
+        self._worst_force = 0.0  # the largest unrequested contact force of the last step (N)
+        self._protect_above = config.protective_force_n
         self._q_cmd, self._qd_cmd = q.copy(), np.zeros(6)
         self._q, self._qd = q.copy(), np.zeros(6)
 
@@ -168,6 +171,10 @@ class Robot:
             return self._link[name]
         except KeyError:
             raise KeyError(f"robot has no link {name!r}; links: {sorted(self._link)}") from None
+
+    def link_name(self, index: int) -> str:
+        """The link's name for a PyBullet link index (contacts name links by index)."""
+        return self._link_name[index]
 
     def _configure_dynamics(self) -> None:
         c, cfg = self._c, self.config
@@ -210,6 +217,7 @@ class Robot:
             raise ValueError("trajectory does not start where the arm is commanded to be")
         self._trajectory, self._traj_start, self._guard = trajectory, self.time, guard
         self._arm_sent = False
+        self._protect_above = max(self.config.protective_force_n, self._worst_force + PROTECTIVE_RELEASE_N)
         self._motion = MotionStatus(MotionState.MOVING, motion_id=self._motion.motion_id + 1)
         return self._motion.motion_id
 
@@ -318,7 +326,14 @@ class Robot:
             if error > self._motion.tracking_error:
                 m = self._motion
                 self._motion = MotionStatus(m.state, m.reason, m.motion_id, error, m.stop_time)
-        if worst > self.config.protective_force_n and self._motion.state is MotionState.MOVING:
+        self._worst_force = worst
+        if self._motion.state is MotionState.MOVING:
+            # A motion that leaves a contact is let go: it is stopped only if the force grows
+            # again; the limit ratchets down to the protective force as the contact eases.
+            self._protect_above = max(
+                self.config.protective_force_n, min(self._protect_above, worst + PROTECTIVE_RELEASE_N)
+            )
+        if worst > self._protect_above and self._motion.state is MotionState.MOVING:
             self._begin_stop(
                 MotionState.PROTECTIVE_STOP,
                 f"unrequested contact force {worst:.0f} N on {self._link_name[worst_link]}",

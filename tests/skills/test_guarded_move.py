@@ -92,3 +92,23 @@ def test_cancelled_move_stops_the_arm(bench):
     bench.step(0.5)
     snap = bench.robot.sense()
     assert np.max(np.abs(snap.qd)) < 1e-3 and snap.q[0] < goal[0] - 0.1
+
+
+def test_a_protective_stop_lets_the_arm_retreat_but_not_press_again(bench):
+    from robots.snapshot import MotionState
+    from skills.motion.timing import time_path
+
+    centre = pad_poses(sweep_pose(0.0))[6][:3, 3]
+    bench.box((0.02, 0.02, 0.1), (centre[0], centre[1], 0.1))
+
+    def go(goal: np.ndarray, seconds: float):
+        bench.robot.execute(time_path([bench.robot.commanded_q, goal], speed_scale=0.3))
+        bench.step(seconds)
+        return bench.robot.sense().motion
+
+    pressed = go(sweep_pose(20.0), 6.0)  # unguarded, into the post
+    assert pressed.state is MotionState.PROTECTIVE_STOP and "unrequested contact force" in pressed.reason
+    retreat = go(sweep_pose(-20.0), 6.0)
+    assert retreat.state is MotionState.DONE
+    again = go(sweep_pose(20.0), 6.0)
+    assert again.state is MotionState.PROTECTIVE_STOP

@@ -34,13 +34,22 @@ def make_guard(spec: GuardSpec, calibration: SkinCalibration | None, start: Snap
     checks = []
     if spec.pads is not None and calibration is not None:
         watched = np.array(spec.pads, dtype=int)
+        # A pad pressed when the motion starts stops it only if pressed harder (by a threshold's
+        # margin again): a motion that leaves a touch is let go, one that presses on is not.
+        already = np.full(len(start.pad_pressure), -np.inf)
+        pressed = calibration.touched(start.pad_pressure)
+        already[pressed] = calibration.excess(start.pad_pressure)[pressed]
 
         def pads(snap: Snapshot) -> str | None:
             calibration.update(snap.time, snap.pad_pressure)
-            over = [int(i) for i in calibration.touched(snap.pad_pressure) if i in watched]
+            excess = calibration.excess(snap.pad_pressure)
+            over = [
+                int(i)
+                for i in calibration.touched(snap.pad_pressure)
+                if i in watched and excess[i] > already[i] + calibration.margin[i]
+            ]
             if not over:
                 return None
-            excess = calibration.excess(snap.pad_pressure)
             return "pad " + ",".join(f"{i} (+{excess[i]:.1f} Pa)" for i in over)
 
         checks.append(pads)

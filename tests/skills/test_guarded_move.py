@@ -112,3 +112,24 @@ def test_a_protective_stop_lets_the_arm_retreat_but_not_press_again(bench):
     assert retreat.state is MotionState.DONE
     again = go(sweep_pose(20.0), 6.0)
     assert again.state is MotionState.PROTECTIVE_STOP
+
+
+def test_a_guarded_move_may_leave_a_touch_but_stops_pressing_harder(bench):
+    _calibrated(bench)
+    centre = pad_poses(sweep_pose(0.0))[6][:3, 3]
+    bench.box((0.02, 0.02, 0.1), (centre[0], centre[1], 0.1))
+
+    def move(name: str, goal: np.ndarray) -> tuple[list, object]:
+        node = MoveJoints(name, goal=goal, guard=GuardSpec(), speed_scale=0.04, touch_is_success=True)
+        statuses = _run(bench, node, 20.0)
+        return statuses, py_trees.blackboard.Blackboard.get("/motion/outcome")
+
+    _, hit = move("Sweep", sweep_pose(20.0))
+    assert hit.touched
+    bench.step(0.5)  # resting against the post: the pad reads it pressed as the next move starts
+    cal = py_trees.blackboard.Blackboard.get("/skin/calibration")
+    assert len(cal.touched(bench.robot.sense().pad_pressure))
+    statuses, back = move("Back", sweep_pose(-20.0))
+    assert statuses[-1] == Status.SUCCESS and not back.touched  # the touch eased: let go
+    _, again = move("Again", sweep_pose(20.0))
+    assert again.touched and again.q[0] < sweep_pose(20.0)[0] - math.radians(5)

@@ -28,7 +28,9 @@ from py_trees.common import Access, Status
 from skills.calibrate import CalibrateSkin
 from skills.grasp import GraspLog, grasp_sequence
 from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate
+from skills.localize import LocalizeParams
 from skills.place import PlaceParams, place_sequence
+from skills.relocalize import relocalize_subtree
 from skills.sim_timeout import SimTimeout
 from skills.verify import VerifyGrasp
 from skills.workcell import Workcell
@@ -43,11 +45,22 @@ KEYS = {
     "plan_key": f"{NAMESPACE}/plan",
     "grip_key": f"{NAMESPACE}/grip",
     "log_key": f"{NAMESPACE}/log",
+    "placed_key": f"{NAMESPACE}/placed",
+    "results_key": f"{NAMESPACE}/object_results",
+    "relocalize_key": f"{NAMESPACE}/relocalize",
+    "touches_key": f"{NAMESPACE}/probe_touches",
+    "rejected_key": f"{NAMESPACE}/rejected",
+    "coverage_key": f"{NAMESPACE}/coverage",
 }
-PLACED_KEY = f"{NAMESPACE}/placed"
-RESULTS_KEY = f"{NAMESPACE}/object_results"
-CONTACTS_KEY = f"{NAMESPACE}/contacts"
-COVERAGE_KEY = f"{NAMESPACE}/coverage"
+GRASP_KEYS = ("target_key", "hypotheses_key", "plan_key", "grip_key", "log_key")
+# The final look's hypotheses and what became of them; the rest is shared with the first.
+FINAL_KEYS = {
+    "hypotheses_key": f"{NAMESPACE}/final_hypotheses",
+    "results_key": f"{NAMESPACE}/final_object_results",
+    "touches_key": f"{NAMESPACE}/final_probe_touches",
+    "rejected_key": f"{NAMESPACE}/final_rejected",
+    "coverage_key": f"{NAMESPACE}/final_coverage",
+}
 
 
 def failed_leaf(behaviour: py_trees.behaviour.Behaviour) -> tuple[str, str] | None:
@@ -68,9 +81,12 @@ class Attempts(py_trees.decorators.Decorator):
     failed attempt, for the per-object report.
     """
 
-    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, attempts: int) -> None:
+    def __init__(
+        self, name: str, child: py_trees.behaviour.Behaviour, attempts: int, final: tuple[str, ...] = ()
+    ) -> None:
         super().__init__(name=name, child=child)
         self.attempts = attempts
+        self.final = final  # nodes whose failure ends the attempts (retrying cannot help)
         self.reasons: list[str] = []
         self.tries = 0
 
@@ -83,10 +99,11 @@ class Attempts(py_trees.decorators.Decorator):
         if status == Status.FAILURE:
             self.tries += 1
             leaf = failed_leaf(self.decorated)
+            name = ""
             if leaf is not None:
                 name, message = leaf
                 self.reasons.append(f"{name}: {message}" if message else name)
-            if self.tries >= self.attempts:
+            if self.tries >= self.attempts or name in self.final:
                 self.feedback_message = f"gave up after {self.tries} attempts"
                 return Status.FAILURE
             self.feedback_message = f"attempt {self.tries + 1} of {self.attempts}"
@@ -96,6 +113,37 @@ class Attempts(py_trees.decorators.Decorator):
             self.tries += 1
             self.feedback_message = f"done in {self.tries} attempts"
         return status
+
+
+class OnRetry(py_trees.decorators.Decorator):
+    """Run the child only on a retry (the attempts node has failed before): else SUCCESS at once."""
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, attempts: Attempts) -> None:
+        super().__init__(name=name, child=child)
+        self.attempts_node = attempts
+        self._skip = False
+
+    def initialise(self) -> None:
+        self._skip = self.attempts_node.tries == 0
+
+    def tick(self):
+        """As `Decorator.tick`, except that on a first attempt the child is never ticked."""
+        if self.status != Status.RUNNING:
+            self.initialise()
+        if not self._skip:
+            yield from self.decorated.tick()
+        new_status = self.update()
+        if new_status != Status.RUNNING:
+            self.stop(new_status)
+        self.status = new_status
+        yield self
+
+    def update(self) -> Status:
+        if self._skip:
+            self.feedback_message = "first attempt"
+            return Status.SUCCESS
+        self.feedback_message = self.decorated.feedback_message
+        return self.decorated.status
 
 
 class ForEachObject(py_trees.decorators.Decorator):
@@ -201,54 +249,86 @@ class ForEachObject(py_trees.decorators.Decorator):
 
 
 def explore_subtree(
-    scenario: Scenario, workcell: Workcell, hypotheses_key: str
+    scenario: Scenario, workcell: Workcell, hypotheses_key: str, final: bool = False
 ) -> py_trees.behaviour.Behaviour:
-    """Explore: issue 4's sweep, contact clustering and precise localization, under this task's keys."""
+    """Explore: issue 4's cane sweep, contact clustering and localization, under this task's keys.
+
+    The first look leaves the shadows behind the objects it found for the final look
+    (`final`: its own keys), which sweeps the table once they are in the bin.
+    """
     from tasks.explore_table import explore_subtree as issue4_explore
 
+    prefix = f"{NAMESPACE}/final_" if final else f"{NAMESPACE}/"
     keys = {
-        "contacts_key": CONTACTS_KEY,
-        "coverage_key": COVERAGE_KEY,
+        "contacts_key": f"{prefix}contacts",
+        "coverage_key": f"{prefix}coverage",
         "hypotheses_key": hypotheses_key,
-        "labels_key": f"{NAMESPACE}/contact_clusters",
-        "touches_key": f"{NAMESPACE}/probe_touches",
-        "rejected_key": f"{NAMESPACE}/rejected",
-        "phases_key": f"{NAMESPACE}/phases",
+        "labels_key": f"{prefix}contact_clusters",
+        "touches_key": f"{prefix}probe_touches",
+        "rejected_key": f"{prefix}rejected",
+        "phases_key": f"{prefix}phases",
         "workcell_key": f"{NAMESPACE}/workcell",
     }
-    return issue4_explore(scenario, workcell, hypotheses_key, keys)
+    return issue4_explore(scenario, workcell, hypotheses_key, keys, shadows=False)
+
+
+def _only(keys: dict[str, str], names: tuple[str, ...]) -> dict[str, str]:
+    return {k: keys[k] for k in names}
 
 
 def object_subtree(
-    workcell: Workcell, grasp: GraspParams, place: PlaceParams, attempts: int, budget_s: float
+    workcell: Workcell,
+    grasp: GraspParams,
+    place: PlaceParams,
+    localize: LocalizeParams,
+    keys: dict[str, str],
+    attempts: int,
+    budget_s: float,
 ) -> tuple[py_trees.behaviour.Behaviour, Attempts]:
-    """Approach, grasp, verify, place: retried from the corrected estimate, within a budget."""
+    """Approach, grasp, verify, place; a retry first localizes the object afresh; within a budget."""
     pick_and_place = py_trees.composites.Sequence(
         "Pick And Place",
         memory=True,
         children=[
-            grasp_sequence(workcell, grasp, KEYS),
-            VerifyGrasp("Object Held?", KEYS["grip_key"], KEYS["log_key"], grasp.touch_n, grasp.min_weight_n),
-            place_sequence(workcell, grasp, place, {**KEYS, "placed_key": PLACED_KEY}),
+            grasp_sequence(workcell, grasp, _only(keys, GRASP_KEYS)),
+            VerifyGrasp("Object Held?", keys["grip_key"], keys["log_key"], grasp.touch_n, grasp.min_weight_n),
+            place_sequence(workcell, grasp, place, _only(keys, (*GRASP_KEYS, "placed_key"))),
         ],
     )
-    retry = Attempts("Attempts", pick_and_place, attempts)
+    attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[])
+    retry = Attempts("Attempts", attempt, attempts, final=("Where It Stands",))
+    relocalize = OnRetry("On Retry", relocalize_subtree(workcell, localize, keys), retry)
+    attempt.add_children([relocalize, pick_and_place])
     return SimTimeout("Object Budget", retry, duration_s=budget_s), retry
 
 
-def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviour:
+def clearing(scenario: Scenario, workcell: Workcell, final: bool = False) -> ForEachObject:
+    """For each hypothesis of the first (or the final) look: pick it and place it in the bin."""
     grasp = skill_params(scenario, "grasp", GraspParams)
     place = skill_params(scenario, "place", PlaceParams)
-    per_object, attempts = object_subtree(workcell, grasp, place, attempts=4, budget_s=150.0)
-    each = ForEachObject(
-        "For Each Object",
+    localize = skill_params(scenario, "localize", LocalizeParams)
+    keys = {**KEYS, **(FINAL_KEYS if final else {})}
+    per_object, attempts = object_subtree(workcell, grasp, place, localize, keys, attempts=3, budget_s=150.0)
+    return ForEachObject(
+        "For Each Object Left" if final else "For Each Object",
         per_object,
         attempts,
-        KEYS["hypotheses_key"],
-        KEYS["target_key"],
-        RESULTS_KEY,
+        keys["hypotheses_key"],
+        keys["target_key"],
+        keys["results_key"],
         workcell.bin_position,
         workcell.max_object_height,
+    )
+
+
+def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviour:
+    final_look = py_trees.composites.Sequence(
+        "Final Look",
+        memory=True,
+        children=[
+            explore_subtree(scenario, workcell, FINAL_KEYS["hypotheses_key"], final=True),
+            clearing(scenario, workcell, final=True),
+        ],
     )
     return py_trees.composites.Sequence(
         "Clear Table",
@@ -258,7 +338,8 @@ def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviou
             py_trees.decorators.FailureIsSuccess(
                 "Explored", explore_subtree(scenario, workcell, KEYS["hypotheses_key"])
             ),
-            each,
+            clearing(scenario, workcell),
+            py_trees.decorators.FailureIsSuccess("Looked Again", final_look),
         ],
     )
 
@@ -267,19 +348,24 @@ def evaluate(
     verdict: dict[str, Any], results: dict[str, Any], status: Status
 ) -> tuple[str, str, dict[str, Any]]:
     """Success: every object in the bin and none broken; per-object attempts and failures reported."""
-    per_object = results.get("object_results") or []
+    first = [{**r, "look": "first"} for r in results.get("object_results") or []]
+    last = [{**r, "look": "final"} for r in results.get("final_object_results") or []]
+    per_object = first + last
     log: GraspLog | None = results.get("log")
     objects = verdict["objects"]
+    binned = sum(o["in_bin"] for o in objects)
+    # What became of each object left on the table: the latest look's failures first, then
+    # objects no look found (the judge's count of objects not in the bin decides how many).
     failures = [
         {"hypothesis": r["hypothesis"], "reason": r["failures"][-1] if r["failures"] else "unknown"}
-        for r in per_object
+        for r in last + first
         if not r["cleared"]
     ]
-    hypotheses = results.get("hypotheses") or []
-    missing = len(objects) - len(hypotheses)
-    if missing > 0:
-        failures += [{"hypothesis": None, "reason": "Explore: object not found"}] * missing
-    binned = sum(o["in_bin"] for o in objects)
+    left = len(objects) - binned
+    failures = failures[:left] + [{"hypothesis": None, "reason": "Explore: object not found"}] * max(
+        0, left - len(failures)
+    )
+    hypotheses = [*(results.get("hypotheses") or []), *(results.get("final_hypotheses") or [])]
     broken = [o["name"] for o in objects if o["broken"]]
     extra = {
         "objects": objects,

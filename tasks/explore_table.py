@@ -112,7 +112,11 @@ class PhaseClock(py_trees.decorators.Decorator):
 
 
 def explore_subtree(
-    scenario: Scenario, workcell: Workcell, hypotheses_key: str | None = None, keys: dict | None = None
+    scenario: Scenario,
+    workcell: Workcell,
+    hypotheses_key: str | None = None,
+    keys: dict | None = None,
+    shadows: bool = True,
 ) -> py_trees.behaviour.Behaviour:
     """Sweep, cluster and localize: contacts -> localized hypotheses on `hypotheses_key`.
 
@@ -122,7 +126,9 @@ def explore_subtree(
     them (their footprints and heights known, the tips' raised forearms can pass over the
     short ones), and whatever those find is clustered and localized in turn. End-effector
     only (`sweep.mode: ee_only`): the same, the first sweep being tip passes over the table.
-    Sim-time budgets are shares of the scenario's robot-time budget.
+    Sim-time budgets are shares of the scenario's robot-time budget. `shadows` False stops
+    after the first sweep's hypotheses are localized (clear_table looks again once the
+    objects found are gone, and nothing shadows the rest any more).
     """
     k = dict(KEYS if keys is None else keys)
     if hypotheses_key is not None:
@@ -177,14 +183,13 @@ def explore_subtree(
     # The first sweep is the cane's (whole body) or the tips' over the whole table (end-effector
     # only); either way what it found is pinned down before the tips look into what is left.
     first = "cane" if sweep_params.mode == "whole_body" else "all"
-    children = [
-        sweep("Sweep", first, 0.25),
-        cluster("Cluster Contacts"),
-        localize("Localize", 0.3),
-        sweep("Shadow Sweep", "tips", 0.06),
-        cluster("Cluster New Contacts"),
-        localize("Localize New", 0.2),
-    ]
+    children = [sweep("Sweep", first, 0.25), cluster("Cluster Contacts"), localize("Localize", 0.3)]
+    if shadows:
+        children += [
+            sweep("Shadow Sweep", "tips", 0.06),
+            cluster("Cluster New Contacts"),
+            localize("Localize New", 0.2),
+        ]
     return py_trees.composites.Sequence("Explore", memory=True, children=children)
 
 

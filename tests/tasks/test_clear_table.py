@@ -80,3 +80,31 @@ def test_attempts_retry_and_keep_each_failing_node() -> None:
     assert results[0]["cleared"] and results[0]["attempts"] == 3
     assert results[0]["failures"] == ["Grip", "Grip"]
     py_trees.blackboard.Blackboard.clear()
+
+
+def _tick_until_done(root: py_trees.behaviour.Behaviour, limit: int = 20) -> Status:
+    tree = py_trees.trees.BehaviourTree(root)
+    for _ in range(limit):
+        tree.tick()
+        if root.status != Status.RUNNING:
+            break
+    return root.status
+
+
+def test_a_retry_relocalizes_first_and_a_final_failure_ends_the_attempts() -> None:
+    from tasks.clear_table import OnRetry
+
+    py_trees.blackboard.Blackboard.clear()
+    attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[])
+    retry = Attempts("Attempts", attempt, attempts=5, final=("Where It Stands",))
+    looked = py_trees.behaviours.StatusQueue(
+        "Where It Stands", queue=[Status.SUCCESS], eventually=Status.FAILURE
+    )
+    grip = py_trees.behaviours.StatusQueue("Grip", queue=[], eventually=Status.FAILURE)
+    attempt.add_children([OnRetry("On Retry", looked, retry), grip])
+    assert _tick_until_done(retry) == Status.FAILURE
+    # Attempt 1 grips at once and fails; attempt 2 relocalizes (found) and fails to grip; attempt
+    # 3's relocalizing finds nothing: no attempts 4 and 5.
+    assert retry.tries == 3
+    assert retry.reasons == ["Grip", "Grip", "Where It Stands"]
+    py_trees.blackboard.Blackboard.clear()

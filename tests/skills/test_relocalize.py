@@ -1,0 +1,77 @@
+"""Relocalize before a retry: the target is probed afresh where a failed grasp may have left it."""
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from skills.calibrate import CalibrateSkin
+from skills.grasp_plan import ObjectEstimate
+from skills.localize import LocalizeParams
+from skills.relocalize import GONE, relocalize_subtree
+from tasks.episode import workcell
+from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
+
+CAN = "{name: can, shape: cylinder, radius: 0.035, height: 0.2, mass: 0.3, friction: 0.9}"
+KEYS = {
+    "target_key": "/t/target",
+    "hypotheses_key": "/t/hypotheses",
+    "results_key": "/t/results",
+    "relocalize_key": "/t/relocalize",
+    "touches_key": "/t/touches",
+    "rejected_key": "/t/rejected",
+    "coverage_key": "/t/coverage",
+}
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    py_trees.blackboard.Blackboard.clear()
+    yield
+    py_trees.blackboard.Blackboard.clear()
+
+
+def _relocalize(tmp_path, offset: np.ndarray):
+    """Relocalize a can from an estimate `offset` from where it stands; (status, target, truth, report)."""
+    scn = scenario(tmp_path, [CAN], region=(0.69, 0.71, -0.01, 0.01), budget=120)
+    episode = started(scn)
+    try:
+        can = episode.judge.world.objects[0]
+        centre = np.array(can.initial_position[:2])
+        stale = ObjectEstimate("h0", tuple(centre + offset), (0.07, 0.07), 0.0, 0.2, round=True)
+        root = py_trees.composites.Sequence(
+            "Retry",
+            memory=True,
+            children=[
+                CalibrateSkin(),
+                Put(KEYS["target_key"], stale),
+                Put(KEYS["hypotheses_key"], []),
+                Put(KEYS["results_key"], []),
+                relocalize_subtree(workcell(scn), LocalizeParams(budget_s=60.0), KEYS),
+            ],
+        )
+        with_tree(episode, root)
+        status = run_until_done(episode, 120)
+        target = py_trees.blackboard.Blackboard.storage[KEYS["target_key"]]
+        report = episode.judge.evaluate()["objects"][0]
+        return status, root, target, centre, report
+    finally:
+        episode.client.disconnect()
+
+
+def test_a_target_pushed_3_cm_is_found_where_it_stands_now(tmp_path):
+    status, _, target, centre, report = _relocalize(tmp_path, np.array([0.03, -0.01]))
+    assert status == Status.SUCCESS
+    assert math.dist(target.center_xy, centre) < 0.01
+    assert target.height == pytest.approx(0.2, abs=0.01)
+    assert not report["toppled"] and report["max_moved_m"] < 0.01
+
+
+def test_a_target_no_longer_there_is_given_up(tmp_path):
+    status, root, target, centre, _ = _relocalize(tmp_path, np.array([0.0, 0.25]))
+    assert status == Status.FAILURE
+    adopt = next(b for b in root.iterate() if b.name == "Where It Stands")
+    assert adopt.status == Status.FAILURE and adopt.feedback_message == GONE
+    assert math.dist(target.center_xy, centre) > 0.2  # the stale estimate is left as it was

@@ -37,7 +37,10 @@ def link_poses(q: np.ndarray, base: np.ndarray | None = None) -> dict[str, np.nd
     return poses
 
 
+_PAD_SHAPES = [(p.parent, shape_pose(p.shape)) for p in rm.MODEL.pads]  # fixed on their links
+
+
 def pad_poses(q: np.ndarray, base: np.ndarray | None = None) -> list[np.ndarray]:
     """World pose of every pad's shape (for cylinders, z runs along the pad's axis)."""
     links = link_poses(q, base)
-    return [links[p.parent] @ shape_pose(p.shape) for p in rm.MODEL.pads]
+    return [links[parent] @ local for parent, local in _PAD_SHAPES]

@@ -25,6 +25,7 @@ from robots.snapshot import MotionState, Snapshot
 from skills.guards import GuardSpec, make_guard
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
+from skills.motion.path_timing import PathTrajectory, time_dense_path
 from skills.motion.timing import JointTrajectory, time_path
 from skills.move import REST_SPEED
 
@@ -176,26 +177,6 @@ class RobotProcedure(py_trees.behaviour.Behaviour):
             last = w
 
 
-def timed_line(path: np.ndarray, model: CollisionModel, speed_m_s: float) -> JointTrajectory:
+def timed_line(path: np.ndarray, model: CollisionModel, speed_m_s: float) -> PathTrajectory:
     """Time a Cartesian joint path so the tool moves at about `speed_m_s`."""
-    from robots.kinematics import fk
-    from robots.model import TOOL_OFFSET
-
-    base = model.base_pose
-    start = fk(path[0], TOOL_OFFSET, base)[:3, 3]
-    end = fk(path[-1], TOOL_OFFSET, base)[:3, 3]
-    distance = float(np.linalg.norm(end - start))
-    fast = time_path(path)
-    if distance < 1e-6 or fast.duration <= 0:
-        return fast
-    wanted = distance / speed_m_s
-    if fast.duration >= wanted:
-        return fast
-    # Ramp times do not shrink with the scale, so a short slow move needs a few rounds.
-    scale, trajectory = 1.0, fast
-    for _ in range(4):
-        scale = max(0.003, min(1.0, scale * trajectory.duration / wanted))
-        trajectory = time_path(path, speed_scale=scale)
-        if abs(trajectory.duration - wanted) < 0.05 * wanted:
-            break
-    return trajectory
+    return time_dense_path(path, speed_m_s, model.base_pose)

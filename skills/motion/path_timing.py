@@ -1,0 +1,124 @@
+"""Timing a dense joint path (a straight tool line) at a wanted tool speed.
+
+`time_path` times a path through its waypoints with chained Ruckig segments that
+keep every joint monotonic between waypoints: right for a few waypoints, but a
+Cartesian line sampled every centimetre has joints that turn back along it, and
+those segments stop at their waypoints, which caps a line at a few cm/s whatever
+the speed asked for (a 30 cm line at 0.3 m/s took 4.2 s). Here the path is one
+smooth curve instead: a cubic spline through the waypoints over their arc length,
+followed with a speed profile that ramps up and down with raised-cosine
+accelerations (no jumps in acceleration) and cruises at the wanted tool speed,
+limited so that no joint exceeds its velocity or acceleration limit anywhere.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from robots.kinematics import fk
+from robots.model import MAX_ACCELERATION, MAX_VELOCITY, TOOL_OFFSET
+
+MIN_RAMP_S = 0.08  # the shortest speed-up or slow-down (s)
+CURVATURE_SHARE = 0.5  # of each joint's acceleration limit left for the path's bends
+
+
+class PathTrajectory:
+    """A joint path followed along its arc length: ``sample(t)`` -> (q, qd), like `JointTrajectory`."""
+
+    __slots__ = ("_length", "_ramp", "_speed", "_spline", "_waypoints", "duration")
+
+    def __init__(self, waypoints: np.ndarray, spline: CubicSpline | None, speed: float, ramp: float) -> None:
+        self._waypoints = waypoints
+        self._waypoints.setflags(write=False)
+        self._spline = spline
+        self._length = float(spline.x[-1]) if spline is not None else 0.0
+        self._speed, self._ramp = speed, ramp
+        self.duration = self._length / speed + ramp if spline is not None and speed > 0 else 0.0
+
+    @property
+    def waypoints(self) -> np.ndarray:
+        return self._waypoints
+
+    @property
+    def start(self) -> np.ndarray:
+        return self._waypoints[0]
+
+    @property
+    def end(self) -> np.ndarray:
+        return self._waypoints[-1]
+
+    def _progress(self, t: float) -> tuple[float, float]:
+        """Arc length and its rate at time t: raised-cosine ramps around a cruise."""
+        v, ramp, total = self._speed, self._ramp, self.duration
+        t = min(max(t, 0.0), total)
+        if t < ramp:
+            return 0.5 * v * (t - ramp / math.pi * math.sin(math.pi * t / ramp)), 0.5 * v * (
+                1 - math.cos(math.pi * t / ramp)
+            )
+        if t > total - ramp:
+            r = total - t
+            s = self._length - 0.5 * v * (r - ramp / math.pi * math.sin(math.pi * r / ramp))
+            return s, 0.5 * v * (1 - math.cos(math.pi * r / ramp))
+        return 0.5 * v * ramp + v * (t - ramp), v
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if self._spline is None:
+            return self._waypoints[-1].copy(), np.zeros(self._waypoints.shape[1])
+        s, rate = self._progress(t)
+        return self._spline(s), self._spline(s, 1) * rate
+
+    def sample_many(self, times: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        samples = [self.sample(float(t)) for t in times]
+        return np.array([q for q, _ in samples]), np.array([qd for _, qd in samples])
+
+
+def time_dense_path(
+    path: np.ndarray,
+    tool_speed_m_s: float,
+    base: np.ndarray | None = None,
+    tool_offset: float = TOOL_OFFSET,
+    max_velocity: Sequence[float] = MAX_VELOCITY,
+    max_acceleration: Sequence[float] = MAX_ACCELERATION,
+) -> PathTrajectory:
+    """Follow a dense joint path (rest to rest) with the tool at about `tool_speed_m_s`.
+
+    Raises ValueError for a speed that is not positive or a path that is not (n, 6).
+    """
+    if tool_speed_m_s <= 0:
+        raise ValueError(f"tool speed must be positive, got {tool_speed_m_s!r}")
+    points = np.array(path, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 6 or len(points) < 1:
+        raise ValueError(f"path must be an (n, 6) array, got shape {points.shape}")
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    keep = np.concatenate([[True], steps > 1e-9])
+    points = points[keep]
+    if len(points) < 2:
+        return PathTrajectory(points, None, 0.0, 0.0)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    spline = CubicSpline(s, points, bc_type="natural")  # two points: a straight joint line
+    # Tool metres per unit of arc length, from the waypoints' tool positions.
+    tool = np.array([fk(q, tool_offset, base)[:3, 3] for q in points])
+    tool_rate = np.linalg.norm(np.diff(tool, axis=0), axis=1) / np.diff(s)
+    dense = np.linspace(0.0, s[-1], max(8, 4 * len(points)))
+    slope = np.abs(spline(dense, 1))  # rad per unit arc length, per joint
+    bend = np.abs(spline(dense, 2))
+    vmax, amax = np.asarray(max_velocity, float), np.asarray(max_acceleration, float)
+    speed = min(
+        tool_speed_m_s / max(float(tool_rate.max()), 1e-9),
+        float(np.min(vmax / np.maximum(slope.max(axis=0), 1e-9))),
+    )
+    # The bends take v^2 * q'' of each joint's acceleration: keep that within its share.
+    bend_limit = np.sqrt(CURVATURE_SHARE * amax / np.maximum(bend.max(axis=0), 1e-9))
+    speed = min(speed, float(np.min(bend_limit)))
+    accel = float(np.min((1 - CURVATURE_SHARE) * amax / np.maximum(slope.max(axis=0), 1e-9)))
+    # A raised-cosine ramp to speed v over time T peaks at pi v / (2 T).
+    ramp = max(MIN_RAMP_S, math.pi * speed / (2 * accel))
+    if speed * ramp > s[-1]:  # too short to cruise: slower, so both ramps fit
+        speed = s[-1] / ramp
+        ramp = max(MIN_RAMP_S, math.pi * speed / (2 * accel))
+        speed = min(speed, s[-1] / ramp)
+    return PathTrajectory(points, spline, speed, ramp)

@@ -47,8 +47,12 @@ class PlaceParams(BaseModel):
     carry_speed: float = Field(0.8, gt=0.0, le=1.0)
     carry_smoothness: float = Field(0.7, gt=0.0, le=1.0)
     """Acceleration (and, squared, jerk) limits of the carry as a fraction of the arm's."""
-    lower_speed_m_s: float = Field(0.15, gt=0.0)
+    lower_speed_m_s: float = Field(0.3, gt=0.0)
+    """Into the bin: a wrist touch (the object meeting something) stops it within a period."""
     lift_speed_m_s: float = Field(0.2, gt=0.0)
+    """Up to the carry height with the object in the fingers."""
+    retreat_speed_m_s: float = Field(0.5, gt=0.0)
+    """Empty fingers up out of the bin: nothing to lose."""
     open_extra_m: float = Field(0.03, ge=0.0)
     """Open this much wider than the object to let go (the walls are near)."""
     release_timeout_s: float = Field(1.5, gt=0.0)
@@ -235,7 +239,7 @@ class Retreat(_PlaceBehaviour):
         here = tool_pose(self.robot.commanded_q, model.base_pose)
         up = np.array([0.0, 0.0, max(0.0, self.carry_z() - here[2, 3])])
         yield from self.move_line(
-            model, up, self.place.lift_speed_m_s, None, self.snap.gripper_width + 0.005, "retreat"
+            model, up, self.place.retreat_speed_m_s, None, self.snap.gripper_width + 0.005, "retreat"
         )
         self.feedback_message = "out of the bin"
 

@@ -380,6 +380,10 @@ def evaluate(
         "grasp_attempts": log.attempts if log else 0,
         "grasps_held": log.held if log else 0,
         "grasp_events": log.events if log else [],
+        "phases_s": {
+            **(results.get("phases") or {}),
+            **{f"final {k}": v for k, v in (results.get("final_phases") or {}).items()},
+        },
     }
     if status != Status.SUCCESS:
         return "failure", "", extra

@@ -88,6 +88,10 @@ class Grip:
     state: str = ""
     regulator: GripRegulator | None = None
     holding: bool = True
+    grasp_tcp: tuple[float, float, float] | None = None
+    """Where the TCP closed on the object (m, world)."""
+    lifted_m: float = 0.0
+    """How far the object has been lifted from where it stood (the lift check's)."""
 
 
 def mean_force(samples: list[np.ndarray]) -> np.ndarray:
@@ -149,6 +153,13 @@ class _GraspBehaviour(RobotProcedure):
         hypotheses = self.bb.get("hypotheses") if self.bb.exists("hypotheses") else []
         return [as_estimate(h, f"h{i}") for i, h in enumerate(hypotheses or [])]
 
+    def tcp(self) -> np.ndarray:
+        """Where the TCP is commanded to be (m, world)."""
+        assert self.robot is not None
+        base = np.eye(4)
+        base[2, 3] = self.workcell.table_height
+        return tool_pose(self.robot.commanded_q, base)[:3, 3]
+
     def local_model(self, exclude: str):
         return collision_model(self.workcell, self.others(), self.params.hypothesis_margin_m, exclude=exclude)
 
@@ -191,6 +202,7 @@ class ApproachPregrasp(_GraspBehaviour):
     def steps(self) -> Steps:
         assert self.robot is not None
         grasp: GraspPlan = self.bb.plan
+        yield from self.let_go_of_last_grip()
         model = collision_model(
             self.workcell, [*self.others(), grasp.target], self.params.hypothesis_margin_m
         )
@@ -243,6 +255,33 @@ class ApproachPregrasp(_GraspBehaviour):
                 raise StepFailedError(f"touched above the object: {motion.reason}")
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         self.feedback_message = "above the object"
+
+    def let_go_of_last_grip(self) -> Steps:
+        """A grip a failed attempt left closed: stop its force loop, set the object down, open.
+
+        Without this the regulator of the last grip would go on closing the fingers through
+        the next approach and descent (it finds no contact there and keeps narrowing), and
+        an object still lifted in the fingers would be dropped from the lift height.
+        """
+        assert self.robot is not None
+        grip: Grip | None = self.bb.get("grip") if self.bb.exists("grip") else None
+        if grip is None or not grip.holding:
+            return
+        grip.holding = False
+        if grip.grasp_tcp is not None and grip.lifted_m > 0.0:
+            here = self.tcp()
+            drop = here[2] - grip.grasp_tcp[2]
+            near = math.dist(here[:2], grip.grasp_tcp[:2]) < 0.01
+            if near and 0.0 < drop < grip.lifted_m + 0.01:
+                model = self.local_model(exclude=as_estimate(self.bb.target).name)
+                wrist_rest = self.snap.wrench[:3].copy()
+                down = np.array([0.0, 0.0, -(drop - 0.003)])
+                yield from self.move_line(
+                    model, down, 0.04, _wrist_guard(wrist_rest), self.snap.gripper_width + 0.01, "set down"
+                )
+                self.log.note(self.snap.time, "set down what the last grip held")
+        yield from self.gripper(self.snap.gripper_width + 0.02, GRIP_FORCE_FLOOR, 0.16)
+        grip.lifted_m = 0.0
 
     def back_off(self, model, width: float) -> Steps:
         """Straight up until the arm is clear of every hypothesis (it may end a sweep among them)."""
@@ -392,6 +431,14 @@ def _touch_guard(rest: np.ndarray, touch_n: float, wrist_rest: np.ndarray):
     return guard
 
 
+def _wrist_guard(wrist_rest: np.ndarray, limit_n: float = WRIST_TOUCH_N):
+    def guard(snap: Snapshot) -> str | None:
+        push = float(np.linalg.norm(snap.wrench[:3] - wrist_rest))
+        return f"wrist touch ({push:.1f} N)" if push > limit_n else None
+
+    return guard
+
+
 def _finger_on_top(snap: Snapshot) -> float:
     """+1 when the left finger (at +y of the tool) pressed on something below it, else -1.
 
@@ -415,7 +462,10 @@ class CloseBlind(_GraspBehaviour):
         rest = yield from self.rest_forces()
         yield from self.gripper(0.0, self.params.force_n, 0.1)
         snap = self.snap
-        self.bb.grip = Grip(0.0, rest, haptic=False, state="closed")
+        tcp = self.tcp()
+        self.bb.grip = Grip(
+            0.0, rest, haptic=False, state="closed", grasp_tcp=(float(tcp[0]), float(tcp[1]), float(tcp[2]))
+        )
         self.feedback_message = f"closed to {snap.gripper_width * 100:.1f} cm at {self.params.force_n:.0f} N"
 
 
@@ -532,10 +582,12 @@ class CloseHaptic(_GraspBehaviour):
         z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
         if abs(z - grasp.grasp_z) > 1e-3:
             self.bb.plan = replace(grasp, grasp_z=z)
+        tcp = tool_pose(self.robot.commanded_q, model.base_pose)[:3, 3]
         self.bb.grip = Grip(
             regulator.width,
             rest,
             haptic=True,
+            grasp_tcp=(float(tcp[0]), float(tcp[1]), float(tcp[2])),
             settled_force_n=float(np.min(regulator.forces)),
             centroid=contact_centroid(snap.taxels),
             state=regulator.state.value,
@@ -588,6 +640,7 @@ class LiftAndCheck(_GraspBehaviour):
         up = np.array([0.0, 0.0, params.lift_check_m])
         if not grip.haptic:
             yield from self.move_line(model, up, 0.1, None, self.snap.gripper_width + 0.01, "lift")
+            grip.lifted_m = params.lift_check_m
             return
         before = []
         for _ in range(10):
@@ -595,7 +648,7 @@ class LiftAndCheck(_GraspBehaviour):
             before.append(self.snap.wrench[:3].copy())
         c0 = contact_centroid(self.snap.taxels)
         yield from self.move_line(model, up, 0.06, None, self.snap.gripper_width + 0.01, "lift")
-        lifted = params.lift_check_m
+        lifted = grip.lifted_m = params.lift_check_m
         regulator = grip.regulator
         assert regulator is not None
         for attempt in range(params.max_regrip + 1):
@@ -647,12 +700,16 @@ class LiftAndCheck(_GraspBehaviour):
             step = np.array([0.0, 0.0, REGRIP_LIFT_M])
             yield from self.move_line(model, step, 0.06, None, self.snap.gripper_width + 0.01, "lift")
             lifted += REGRIP_LIFT_M
+            grip.lifted_m = lifted
         yield from self._set_down(model, grasp, lifted)
         raise StepFailedError("slipping after re-gripping: set down")
 
     def _set_down(self, model, grasp: GraspPlan, lifted: float) -> Steps:
         down = np.array([0.0, 0.0, -lifted + 0.003])
         yield from self.move_line(model, down, 0.04, None, self.snap.gripper_width + 0.01, "set down")
+        grip: Grip = self.bb.grip
+        grip.holding = False  # the force loop must not close the fingers again once open
+        grip.lifted_m = 0.0
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         up = np.array([0.0, 0.0, self.params.pregrasp_clearance_m])
         yield from self.move_line(model, up, 0.1, None, grasp.opening, "back off")

@@ -188,3 +188,27 @@ def test_grasp_states_from_finger_forces() -> None:
     grid[:, 6, 2] = 1.0
     assert contact_centroid(grid) == pytest.approx(4.5)
     assert contact_centroid(np.zeros((2, 13, 6))) is None
+
+
+def test_a_retry_lets_go_of_the_last_grip_first(tmp_path: Path) -> None:
+    """A second attempt after a held grasp sets the can down and opens before it moves on.
+
+    The last grip's force loop must stop: left running, it kept closing the empty fingers
+    through the next approach, and they landed on the object's top.
+    """
+
+    def twice(cell):
+        params = GraspParams(haptic_feedback=True)
+        return py_trees.composites.Sequence(
+            "Two Attempts",
+            memory=True,
+            children=[grasp_sequence(cell, params, name="First"), grasp_sequence(cell, params, name="Retry")],
+        )
+
+    out = run_skills(one_object_scenario(tmp_path, CAN), twice)
+    assert out.status == Status.SUCCESS, out.reason
+    assert any(e["event"] == "set down what the last grip held" for e in out.events)
+    assert [e["event"] for e in out.events].count("grip settled") == 2
+    can = out.verdict["objects"][0]
+    assert not can["toppled"] and can["max_moved_m"] < 0.01
+    assert out.lifted_m > 0.025

@@ -47,7 +47,14 @@ from skills.grasp_plan import (
     down_pose,
     plan_grasp,
 )
-from skills.grasp_state import GraspState, GripRegulator, StateRule, contact_centroid, finger_forces
+from skills.grasp_state import (
+    GraspState,
+    GripRegulator,
+    StateRule,
+    TouchDetector,
+    contact_centroid,
+    finger_forces,
+)
 from skills.guards import GuardSpec
 from skills.motion.cartesian import straight_line
 from skills.motion.planner import plan as plan_joints
@@ -242,7 +249,7 @@ class ApproachPregrasp(_GraspBehaviour):
             raise StepFailedError(f"touched on the way: {motion.reason}")
         if goals and above[2, 3] > grasp.pregrasp[2, 3] + 0.005:
             wrist_rest = self.snap.wrench[:3].copy()
-            rest = finger_forces(self.snap.taxels)
+            rest = yield from self.rest_forces()
             motion = yield from self.move_line(
                 model,
                 grasp.pregrasp,
@@ -419,10 +426,11 @@ def _replace_target(grasp: GraspPlan, target: ObjectEstimate) -> GraspPlan:
 
 
 def _touch_guard(rest: np.ndarray, touch_n: float, wrist_rest: np.ndarray):
+    touch = TouchDetector(rest, touch_n)
+
     def guard(snap: Snapshot) -> str | None:
-        forces = finger_forces(snap.taxels, rest)
-        if forces.max() > touch_n:
-            return f"finger pad touch ({forces.max():.1f} N)"
+        if touch.update(snap.taxels).any():
+            return f"finger pad touch ({touch.forces.max():.1f} N)"
         push = float(np.linalg.norm(snap.wrench[:3] - wrist_rest))
         if push > WRIST_TOUCH_N:
             return f"wrist touch ({push:.1f} N)"
@@ -487,13 +495,17 @@ class CloseHaptic(_GraspBehaviour):
         rule = StateRule(params.touch_n, params.hold_force_n[0], params.excessive_force_n, params.slip_rows)
         near = grasp.width_across + 0.012
         recentres = 0
+        last_side = 0.0
+        touch = TouchDetector(rest, params.touch_n)
         lowest = grasp.table_z + TIPS_BELOW_TCP + params.tip_clearance_m
         searched = False
         while True:
             yield
             snap = self.snap
-            forces = finger_forces(snap.taxels, rest)
-            touching = forces > params.touch_n
+            if touch.rest is not rest:
+                touch = TouchDetector(rest, params.touch_n)
+            touching = touch.update(snap.taxels)
+            forces = touch.forces
             if touching.all():
                 z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
                 top = _top_from_rows(snap.taxels, rest, z)
@@ -513,12 +525,17 @@ class CloseHaptic(_GraspBehaviour):
                 break
             width = snap.gripper_width
             shift = min(width / 2 - grasp.width_across / 2, width / 2 - 0.004)
-            if touching.any() and recentres < params.max_recentre and shift > params.recentre_min_m:
+            side = 1.0 if touching[0] else -1.0
+            may_recentre = recentres < params.max_recentre and shift > params.recentre_min_m
+            if touching.any() and may_recentre and side != -last_side:
                 # One finger first, far from where both would touch: hold the width and move the
                 # tool towards that finger, which lifts it off the object instead of pushing.
+                # Never back the other way: a re-centre that the other finger stopped has put
+                # the object between the fingers (a wider object than estimated, a box met
+                # across a corner), and moving back only takes it round again.
                 recentres += 1
+                last_side = side
                 self.robot.set_gripper(width + 0.001, GRIP_FORCE_FLOOR, 0.1)
-                side = 1.0 if touching[0] else -1.0
                 other = 1 if touching[0] else 0
                 guard = _one_finger_guard(rest, other, params.touch_n)
                 self.log.note(
@@ -552,6 +569,7 @@ class CloseHaptic(_GraspBehaviour):
                     self.log.note(self.snap.time, "height search", tcp_z=round(z - HEIGHT_STEP_M, 3))
                     searched = True
                     recentres = 0
+                    last_side = 0.0
                     continue
                 self.bb.target = target.searched_across(grasp.closing_yaw)
                 raise StepFailedError("closed on nothing")
@@ -616,9 +634,12 @@ def _top_from_rows(taxels: np.ndarray, rest: np.ndarray, tcp_z: float) -> float 
 
 
 def _one_finger_guard(rest: np.ndarray, finger: int, touch_n: float):
+    touch = TouchDetector(rest, touch_n)
+
     def guard(snap: Snapshot) -> str | None:
-        f = float(finger_forces(snap.taxels, rest)[finger])
-        return f"the other finger touched ({f:.1f} N)" if f > touch_n else None
+        if touch.update(snap.taxels)[finger]:
+            return f"the other finger touched ({touch.forces[finger]:.1f} N)"
+        return None
 
     return guard
 

@@ -57,6 +57,34 @@ def contact_centroid(taxels: np.ndarray) -> float | None:
     return float((np.arange(len(per_row)) * per_row).sum() / total)
 
 
+class TouchDetector:
+    """Which finger pads touch: above ``touch_n`` on two taxel frames in a row, or twice it on one.
+
+    A pad's sum over its 78 taxels carries about 0.15 N of noise against a rest reading,
+    so one frame above 0.5 N happens by chance every few hundred frames: enough to send a
+    re-centre the wrong way or stop a descent for nothing. A real touch only grows.
+    """
+
+    def __init__(self, rest: np.ndarray, touch_n: float) -> None:
+        self.rest = np.asarray(rest, dtype=float)
+        self.touch_n = touch_n
+        self._frame: np.ndarray | None = None
+        self._above = np.zeros(2, dtype=bool)
+        self.touching = np.zeros(2, dtype=bool)
+        self.forces = np.zeros(2)
+
+    def update(self, taxels: np.ndarray) -> np.ndarray:
+        """The touching flags (2,) after this reading; a frame already seen changes nothing."""
+        if taxels is self._frame:
+            return self.touching
+        self._frame = taxels
+        self.forces = finger_forces(taxels, self.rest)
+        above = self.forces > self.touch_n
+        self.touching = (above & self._above) | (self.forces > 2 * self.touch_n)
+        self._above = above
+        return self.touching
+
+
 @dataclass(frozen=True)
 class StateRule:
     """The thresholds of the rule-based classifier (N, taxel rows)."""

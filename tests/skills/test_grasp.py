@@ -32,6 +32,7 @@ from tasks.registry import task_names
 from worlds.scenario import load_scenario
 
 CAN = "{name: can, shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}"
+BOX = "{name: box, shape: box, size: [0.06, 0.06, 0.18], mass: 0.25, yaw_deg: 30}"
 GLASS = "{name: glass, shape: cylinder, radius: 0.03, height: 0.15, mass: 0.2, fragile: {break_force_n: 15}}"
 
 
@@ -57,8 +58,10 @@ class Outcome:
     robot_time_s: float
 
 
-def run_skills(scenario_path: Path, make_tree, offset_xy=(0.0, 0.0), max_s: float = 40.0) -> Outcome:
-    """Calibrate, then run the tree on the object's estimate (the truth moved by offset_xy)."""
+def run_skills(
+    scenario_path: Path, make_tree, offset_xy=(0.0, 0.0), max_s: float = 40.0, yaw_error_deg: float = 0.0
+) -> Outcome:
+    """Calibrate, then run the tree on the object's estimate (the truth moved by offset_xy, turned)."""
     scenario = load_scenario(scenario_path, tasks=task_names())
     episode = start_episode(scenario, 1)
     try:
@@ -66,7 +69,12 @@ def run_skills(scenario_path: Path, make_tree, offset_xy=(0.0, 0.0), max_s: floa
         obj = episode.judge.world.objects[0]
         x, y, z0 = obj.initial_position
         estimate = ObjectEstimate(
-            obj.name, (x + offset_xy[0], y + offset_xy[1]), obj.footprint, obj.initial_yaw, obj.height, True
+            obj.name,
+            (x + offset_xy[0], y + offset_xy[1]),
+            obj.footprint,
+            obj.initial_yaw + math.radians(yaw_error_deg),
+            obj.height,
+            obj.shape == "cylinder",
         )
         bb = py_trees.blackboard.Client(name="test setup")
         for key, value in (("/grasp/target", estimate), ("/grasp/hypotheses", [estimate])):
@@ -121,6 +129,17 @@ def test_two_cm_off_blind_pushes_while_haptic_recentres(tmp_path: Path) -> None:
     assert haptic.lifted_m > 0.025
     assert haptic.verdict["objects"][0]["max_moved_m"] < 0.005
     assert any(e["event"] in ("re-centre", "descent correction") for e in haptic.events)
+
+
+def test_a_recentre_the_other_finger_stopped_is_not_undone(tmp_path: Path) -> None:
+    """A box met across a corner (its yaw 15 deg off) is wider than estimated: the first
+    re-centre overshoots until the other finger touches; the fingers then close on it
+    instead of re-centring back and forth."""
+    out = run_skills(one_object_scenario(tmp_path, BOX, "box"), pick(True), (0.01, 0.0), yaw_error_deg=15)
+    assert out.status == Status.SUCCESS, out.reason
+    shifts = [e["shift_m"] for e in out.events if e["event"] == "re-centre"]
+    assert shifts and all(s * shifts[0] > 0 for s in shifts), shifts
+    assert out.verdict["objects"][0]["max_moved_m"] < 0.01
 
 
 def test_haptic_force_regulation_keeps_a_glass_whole(tmp_path: Path) -> None:

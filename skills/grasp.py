@@ -36,6 +36,8 @@ from robots.kinematics import ik, tool_pose
 from robots.snapshot import Snapshot
 from skills.grasp_motion import RobotProcedure, StepFailedError, Steps, timed_line
 from skills.grasp_plan import (
+    FINGER_THICKNESS,
+    MAX_OPENING,
     PAD_HALF_LENGTH,
     TIPS_BELOW_TCP,
     GraspParams,
@@ -64,6 +66,9 @@ GRIP_FORCE_FLOOR = rm.GRIP_FORCE_RANGE[0]
 SLOW_ZONE_M = 0.025  # the last part of a haptic descent, where the gripper body may meet a top
 # The body and fingers are rigid: at this speed a top met stops the arm before 150 N.
 SLOW_DESCENT_M_S = 0.008
+TIP_SLOW_ABOVE_M = 0.012  # the slow crossing of the estimated top by the fingertips starts this high
+TIP_SLOW_BELOW_M = 0.006  # and ends this far below it
+RELIEF_M = 0.004  # off a contact that stopped a descent, at once
 HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was never felt
 REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
@@ -341,29 +346,32 @@ class DescendToGrasp(_GraspBehaviour):
         wrist_rest = self.snap.wrench[:3].copy()
         corrections = 0
         grasp_z = grasp.grasp_z
+        top = grasp.table_z + target.height if target.height_known else None
         while True:
             guard = _touch_guard(rest, params.touch_n, wrist_rest)
-            z_now = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
             motion = None
-            if z_now > grasp_z + SLOW_ZONE_M + 0.005:
-                # Quickly while the gripper body is surely above the top, slowly where it may meet it.
-                goal = down_pose((center[0], center[1], grasp_z + SLOW_ZONE_M), grasp.closing_yaw)
-                motion = yield from self.move_line(
-                    model, goal, params.descent_speed_m_s, guard, grasp.opening, "descent"
-                )
+            for z_goal, speed in _descent_stages(self.tcp()[2], grasp_z, top, params.descent_speed_m_s):
+                goal = down_pose((center[0], center[1], z_goal), grasp.closing_yaw)
+                motion = yield from self.move_line(model, goal, speed, guard, grasp.opening, "descent")
+                if motion.reason:
+                    break
             if motion is None or not motion.reason:
-                goal = down_pose((center[0], center[1], grasp_z), grasp.closing_yaw)
-                motion = yield from self.move_line(
-                    model, goal, SLOW_DESCENT_M_S, guard, grasp.opening, "descent"
-                )
-            if not motion.reason:
                 break
-            z_stop = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
-            no_pad = float(finger_forces(self.snap.taxels, rest).max()) < params.touch_n
-            if no_pad and motion.reason.startswith("wrist") and z_stop < grasp_z + SLOW_ZONE_M + 0.005:
+            # What the touch felt, read while still in contact; then off it at once: the arm
+            # stopped a fraction of a millimetre into a rigid contact holds that press.
+            snap = self.snap
+            forces = finger_forces(snap.taxels, rest)
+            rows = np.asarray(snap.taxels, dtype=float).sum(axis=2) - rest[:, None] / snap.taxels.shape[1]
+            torque_side = _finger_on_top(snap)
+            z_stop = float(self.tcp()[2])
+            yield from self.move_line(
+                model, np.array([0.0, 0.0, RELIEF_M]), 0.03, None, grasp.opening, "relieve"
+            )
+            pad = float(forces.max()) > params.touch_n
+            if not pad and motion.reason.startswith("wrist") and z_stop < grasp_z + SLOW_ZONE_M + 0.005:
                 # The body met a top above the estimate: the object is taller. Grasp from here.
                 grasp_z = z_stop + 0.015
-                up = np.array([0.0, 0.0, grasp_z - z_stop])
+                up = np.array([0.0, 0.0, grasp_z - self.tcp()[2]])
                 yield from self.move_line(model, up, 0.02, None, grasp.opening, "back off the top")
                 self.log.note(self.snap.time, "taller than estimated", grasp_z=round(grasp_z, 3))
                 self.bb.plan = grasp = replace(grasp, grasp_z=grasp_z)
@@ -371,41 +379,93 @@ class DescendToGrasp(_GraspBehaviour):
             if corrections >= params.max_recentre:
                 raise StepFailedError(f"still touching after {corrections} corrections: {motion.reason}")
             corrections += 1
-            snap = self.snap
-            forces = finger_forces(snap.taxels, rest)
             width = snap.gripper_width
-            if forces.max() > params.touch_n:
-                side = 1.0 if forces[0] >= forces[1] else -1.0  # left finger sits at +axis
+            finger = int(np.argmax(forces))
+            on_tip = pad and _pressed_at_the_tip(rows[finger])
+            if pad and not on_tip:
+                # A pad's inner face met the object's side: it stands off-centre towards that finger.
+                side = 1.0 if finger == 0 else -1.0  # the left finger sits at +axis
                 shift = max(0.004, width / 2 - grasp.width_across / 2)
                 why = "a finger pad touched"
             else:
-                # A finger landed on the top: the wrist torque about the tool x axis says which.
-                side = _finger_on_top(snap)
-                shift = width / 2
+                # A fingertip landed on the top: the object stands under that finger. On the pad
+                # (the finger's inner 4 mm) its centre lies within a radius of the pad; on the
+                # finger's outer part alone (only the wrist felt it) a radius beyond it.
+                radius = grasp.width_across / 2
+                if on_tip:
+                    side = 1.0 if finger == 0 else -1.0
+                    shift = width / 2
+                else:
+                    side = torque_side
+                    shift = width / 2 + FINGER_THICKNESS * 0.6 + radius
                 why = "a fingertip met the top"
                 yield from self.move_line(
-                    model, np.array([0.0, 0.0, 0.02]), 0.05, None, grasp.opening, "back off"
+                    model, np.array([0.0, 0.0, 0.015]), 0.05, None, grasp.opening, "back off"
                 )
+                # A radius of doubt about the centre is more than the opening's margin: open wider.
+                wider = min(MAX_OPENING, grasp.width_across + 2 * (radius + 0.01))
+                if wider > grasp.opening + 0.002:
+                    self.bb.plan = grasp = replace(grasp, opening=wider)
+                    yield from self.gripper(wider, GRIP_FORCE_FLOOR, 0.16)
             self.log.note(snap.time, "descent correction", why=why, shift_m=round(side * shift, 4))
-            if np.linalg.norm(center + side * shift * axis[:2] - start_xy) > grasp.opening / 2:
+            if np.linalg.norm(center + side * shift * axis[:2] - start_xy) > grasp.opening / 2 + 0.02:
                 yield from self.move_line(
                     model, np.array([0.0, 0.0, 0.03]), 0.05, None, grasp.opening, "back off"
                 )
                 raise StepFailedError(f"the object is not where it was estimated ({why} {corrections} times)")
             # The shift lifts the touching finger off; the other one moves in, so it is guarded.
-            shift_rest = finger_forces(self.snap.taxels)
+            shift_rest = yield from self.rest_forces(2)
             shift_guard = _one_finger_guard(shift_rest, 1 if side > 0 else 0, params.touch_n)
-            motion = yield from self.move_line(
+            yield from self.move_line(
                 model, side * shift * axis, 0.04, shift_guard, grasp.opening, "re-centre"
             )
-            moved_xy = tool_pose(self.robot.commanded_q, model.base_pose)[:2, 3]
-            center = np.array(moved_xy, dtype=float)
+            center = np.array(self.tcp()[:2], dtype=float)
             rest = yield from self.rest_forces()
+            wrist_rest = self.snap.wrench[:3].copy()
         moved = target.moved_to((float(center[0]), float(center[1])))
         if moved != target:
             self.bb.target = moved
             self.bb.plan = _replace_target(grasp, moved)
         self.feedback_message = f"at the grasp pose after {corrections} corrections"
+
+
+def _descent_stages(
+    z_now: float, grasp_z: float, top: float | None, fast_m_s: float
+) -> list[tuple[float, float]]:
+    """The descent as (TCP height, speed) stages, from z_now down to grasp_z.
+
+    Slowly where something may be met: where the fingertips cross the estimated top
+    (a fingertip lands on it when the estimate is off by more than the opening's margin),
+    or, when no top was felt, where the gripper body comes near the grasp height (the
+    object may be taller than the size class says); quickly elsewhere.
+    """
+    if top is not None:
+        # A top that was felt is known to a few mm: the body, 2 cm above it at the grasp, is
+        # clear of it; the fingertips cross it where they might land on it.
+        tips_at = top + TIPS_BELOW_TCP
+        slow = [(tips_at + TIP_SLOW_ABOVE_M, tips_at - TIP_SLOW_BELOW_M)]
+    else:
+        slow = [(grasp_z + SLOW_ZONE_M, grasp_z)]
+    stages: list[tuple[float, float]] = []
+    z = z_now
+    for high, low in sorted(slow, reverse=True):
+        high, low = min(high, z), max(low, grasp_z)
+        if high < low:
+            continue
+        if z > high + 0.002:
+            stages.append((high, fast_m_s))
+        stages.append((low, SLOW_DESCENT_M_S))
+        z = low
+    if z > grasp_z + 0.0005:
+        stages.append((grasp_z, fast_m_s))
+    return stages
+
+
+def _pressed_at_the_tip(rows: np.ndarray) -> bool:
+    """Whether a pad's force sits in its rows nearest the fingertip (a landing on a top)."""
+    rows = np.clip(np.asarray(rows, dtype=float), 0.0, None)
+    total = float(rows.sum())
+    return total > 0 and float(rows[-3:].sum()) > 0.6 * total
 
 
 def _replace_target(grasp: GraspPlan, target: ObjectEstimate) -> GraspPlan:

@@ -231,3 +231,16 @@ def test_a_retry_lets_go_of_the_last_grip_first(tmp_path: Path) -> None:
     can = out.verdict["objects"][0]
     assert not can["toppled"] and can["max_moved_m"] < 0.01
     assert out.lifted_m > 0.025
+
+
+def test_a_fingertip_landing_on_the_top_is_relieved_and_recentred(tmp_path: Path) -> None:
+    """An estimate 3 cm off along the closing axis: a fingertip lands on the can's rim. The
+    haptic descent lets go of the press at once, moves by half the opening towards that
+    finger, opens wider (the landing leaves a radius of doubt) and grasps; the can stays put."""
+    out = run_skills(one_object_scenario(tmp_path, CAN), pick(True), offset_xy=(0.03, 0.0))
+    assert out.status == Status.SUCCESS, out.reason
+    landings = [e for e in out.events if e.get("why") == "a fingertip met the top"]
+    assert len(landings) == 1, out.events
+    can = out.verdict["objects"][0]
+    assert not can["toppled"] and can["max_moved_m"] < 0.005
+    assert out.lifted_m > 0.025

@@ -56,6 +56,7 @@ from skills.grasp_state import (
     TouchDetector,
     contact_centroid,
     finger_forces,
+    lateral_offset,
 )
 from skills.guards import GuardSpec
 from skills.motion.cartesian import straight_line
@@ -68,7 +69,10 @@ SLOW_ZONE_M = 0.025  # the last part of a haptic descent, where the gripper body
 SLOW_DESCENT_M_S = 0.008
 TIP_SLOW_ABOVE_M = 0.012  # the slow crossing of the estimated top by the fingertips starts this high
 TIP_SLOW_BELOW_M = 0.006  # and ends this far below it
-RELIEF_M = 0.004  # off a contact that stopped a descent, at once
+RELIEF_M = 0.004
+LATERAL_TOLERANCE_M = 0.004  # a grip this far off the pads' centre line across them is re-made
+LATERAL_EDGE_EXTRA_M = 0.006  # beyond the offset read at a pad's edge (the object may stand further)
+MAX_LATERAL = 2  # off a contact that stopped a descent, at once
 HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was never felt
 REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
@@ -176,12 +180,16 @@ class _GraspBehaviour(RobotProcedure):
         return collision_model(self.workcell, self.others(), self.params.hypothesis_margin_m, exclude=exclude)
 
     def rest_forces(self, samples: int = 3) -> Steps:
-        """The finger pads' reading before a touch (their noise floor), over a few taxel updates."""
-        readings = []
+        """The finger pads' reading before a touch (their noise floor), over a few taxel updates.
+
+        The mean grid is kept as ``rest_grid`` for readings across the pads.
+        """
+        grids = []
         for _ in range(samples):
-            readings.append(finger_forces(self.snap.taxels))
+            grids.append(np.asarray(self.snap.taxels, dtype=float))
             yield
-        return np.mean(readings, axis=0)
+        self.rest_grid = np.mean(grids, axis=0)
+        return finger_forces(self.rest_grid)
 
 
 class PlanGrasp(_GraspBehaviour):
@@ -559,103 +567,137 @@ class CloseHaptic(_GraspBehaviour):
         touch = TouchDetector(rest, params.touch_n)
         lowest = grasp.table_z + TIPS_BELOW_TCP + params.tip_clearance_m
         searched = False
+        lowered = False
+        laterals = 0
+        target = as_estimate(self.bb.target)
         while True:
-            yield
-            snap = self.snap
-            if touch.rest is not rest:
-                touch = TouchDetector(rest, params.touch_n)
-            touching = touch.update(snap.taxels)
-            forces = touch.forces
-            if touching.all():
-                z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
-                top = _top_from_rows(snap.taxels, rest, z)
-                if searched and top is not None and top - params.depth_below_top_m < z - 0.008:
-                    # Found by lowering: the top sits low on the pads. Open a little, go down to
-                    # the grasp depth below the top the taxels felt, and close again there.
-                    searched = False
-                    self.robot.set_gripper(snap.gripper_width + 0.01, GRIP_FORCE_FLOOR, 0.1)
-                    yield from self.wait(0.2)
-                    down = np.array([0.0, 0.0, max(top - params.depth_below_top_m, lowest) - z])
-                    guard = _touch_guard(
-                        finger_forces(self.snap.taxels) + 5.0, params.touch_n, self.snap.wrench[:3]
-                    )
-                    yield from self.move_line(model, down, 0.02, guard, snap.gripper_width + 0.012, "lower")
-                    self.log.note(self.snap.time, "top felt on the pads", top_z=round(top, 3))
-                    continue
-                break
-            width = snap.gripper_width
-            shift = min(width / 2 - grasp.width_across / 2, width / 2 - 0.004)
-            side = 1.0 if touching[0] else -1.0
-            may_recentre = recentres < params.max_recentre and shift > params.recentre_min_m
-            if touching.any() and may_recentre and side != -last_side:
-                # One finger first, far from where both would touch: hold the width and move the
-                # tool towards that finger, which lifts it off the object instead of pushing.
-                # Never back the other way: a re-centre that the other finger stopped has put
-                # the object between the fingers (a wider object than estimated, a box met
-                # across a corner), and moving back only takes it round again.
-                recentres += 1
-                last_side = side
-                self.robot.set_gripper(width + 0.001, GRIP_FORCE_FLOOR, 0.1)
-                other = 1 if touching[0] else 0
-                guard = _one_finger_guard(rest, other, params.touch_n)
-                self.log.note(
-                    snap.time,
-                    "re-centre",
-                    shift_m=round(side * shift, 4),
-                    width_m=round(width, 4),
-                    forces_n=[round(float(f), 2) for f in forces],
-                )
-                yield from self.move_line(
-                    model, side * shift * grasp.closing_axis, 0.03, guard, width + 0.002, "re-centre"
-                )
-                continue
-            if width < 0.004:
-                target = as_estimate(self.bb.target)
-                yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
-                z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
-                if not target.height_known and z - HEIGHT_STEP_M >= lowest:
-                    # The top was never felt: the object may be shorter. A step shorter than the
-                    # pads keeps the gripper body above any top the pads have not met.
-                    rest = yield from self.rest_forces()
-                    wrist_rest = self.snap.wrench[:3].copy()
-                    down = np.array([0.0, 0.0, -HEIGHT_STEP_M])
-                    guard = _touch_guard(rest, params.touch_n, wrist_rest)
-                    motion = yield from self.move_line(model, down, 0.05, guard, grasp.opening, "lower")
-                    if motion.reason.startswith("wrist"):
-                        raise StepFailedError(
-                            f"touched while lowering to look for the object: {motion.reason}"
+            while True:
+                yield
+                snap = self.snap
+                if touch.rest is not rest:
+                    touch = TouchDetector(rest, params.touch_n)
+                touching = touch.update(snap.taxels)
+                forces = touch.forces
+                if touching.all():
+                    z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
+                    top = _top_from_rows(snap.taxels, rest, z)
+                    unsure = searched or (not target.height_known and not lowered)
+                    if unsure and top is not None and top - params.depth_below_top_m < z - 0.008:
+                        # Found by lowering, or closed at a height guessed from the size class: the
+                        # top sits low on the pads. Open a little, go down to the grasp depth below
+                        # the top the taxels felt, and close again there.
+                        searched = False
+                        lowered = True
+                        self.robot.set_gripper(snap.gripper_width + 0.01, GRIP_FORCE_FLOOR, 0.1)
+                        yield from self.wait(0.2)
+                        down = np.array([0.0, 0.0, max(top - params.depth_below_top_m, lowest) - z])
+                        guard = _touch_guard(
+                            finger_forces(self.snap.taxels) + 5.0, params.touch_n, self.snap.wrench[:3]
                         )
-                    # A pad that touched on the way down found the object's side: close from here.
-                    self.log.note(self.snap.time, "height search", tcp_z=round(z - HEIGHT_STEP_M, 3))
-                    searched = True
-                    recentres = 0
-                    last_side = 0.0
+                        yield from self.move_line(
+                            model, down, 0.02, guard, snap.gripper_width + 0.012, "lower"
+                        )
+                        self.log.note(self.snap.time, "top felt on the pads", top_z=round(float(top), 3))
+                        continue
+                    break
+                width = snap.gripper_width
+                shift = min(width / 2 - grasp.width_across / 2, width / 2 - 0.004)
+                side = 1.0 if touching[0] else -1.0
+                may_recentre = recentres < params.max_recentre and shift > params.recentre_min_m
+                if touching.any() and may_recentre and side != -last_side:
+                    # One finger first, far from where both would touch: hold the width and move the
+                    # tool towards that finger, which lifts it off the object instead of pushing.
+                    # Never back the other way: a re-centre that the other finger stopped has put
+                    # the object between the fingers (a wider object than estimated, a box met
+                    # across a corner), and moving back only takes it round again.
+                    recentres += 1
+                    last_side = side
+                    self.robot.set_gripper(width + 0.001, GRIP_FORCE_FLOOR, 0.1)
+                    other = 1 if touching[0] else 0
+                    guard = _one_finger_guard(rest, other, params.touch_n)
+                    self.log.note(
+                        snap.time,
+                        "re-centre",
+                        shift_m=round(side * shift, 4),
+                        width_m=round(width, 4),
+                        forces_n=[round(float(f), 2) for f in forces],
+                    )
+                    yield from self.move_line(
+                        model, side * shift * grasp.closing_axis, 0.03, guard, width + 0.002, "re-centre"
+                    )
                     continue
-                self.bb.target = target.searched_across(grasp.closing_yaw)
-                raise StepFailedError("closed on nothing")
-            # The fingers are position-controlled and stiff: the force at a touch grows with how far
-            # the command leads the fingers, so near the object it leads by half a millimetre only.
-            # Slowly only where the object is expected to be met; through the rest, quickly.
-            expected = grasp.width_across - 0.012 < width < near
-            lead = params.close_lead_m if expected else 8 * params.close_lead_m
-            self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
-        regulator = GripRegulator(
-            self.snap.gripper_width + 0.0002,
-            rest,
-            rule,
-            params.hold_force_n,
-            params.width_step_m,
-            params.settle_periods,
-        )
-        start = self.robot.time
-        while not regulator.settled:
-            yield
-            state, w = regulator.update(self.snap)
-            self.robot.set_gripper(w, GRIP_FORCE_FLOOR, 0.1)
-            if self.robot.time - start > 3.0:
-                raise StepFailedError(
-                    f"grip did not settle: {state.value}, forces {np.round(regulator.forces, 1)} N"
-                )
+                if width < max(0.004, 0.5 * grasp.width_across):
+                    # Closed past half the width it expects with no touch: nothing is between them.
+                    yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
+                    z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
+                    if not target.height_known and z - HEIGHT_STEP_M >= lowest:
+                        # The top was never felt: the object may be shorter. A step shorter than the
+                        # pads keeps the gripper body above any top the pads have not met.
+                        rest = yield from self.rest_forces()
+                        wrist_rest = self.snap.wrench[:3].copy()
+                        down = np.array([0.0, 0.0, -HEIGHT_STEP_M])
+                        guard = _touch_guard(rest, params.touch_n, wrist_rest)
+                        motion = yield from self.move_line(model, down, 0.05, guard, grasp.opening, "lower")
+                        if motion.reason.startswith("wrist"):
+                            raise StepFailedError(
+                                f"touched while lowering to look for the object: {motion.reason}"
+                            )
+                        # A pad that touched on the way down found the object's side: close from here.
+                        self.log.note(self.snap.time, "height search", tcp_z=round(z - HEIGHT_STEP_M, 3))
+                        searched = True
+                        recentres = 0
+                        last_side = 0.0
+                        continue
+                    self.bb.target = target.searched_across(grasp.closing_yaw)
+                    raise StepFailedError("closed on nothing")
+                # The fingers are position-controlled and stiff: the force at a touch grows with how far
+                # the command leads the fingers, so near the object it leads by half a millimetre only.
+                # Slowly only where the object is expected to be met; through the rest, quickly.
+                expected = grasp.width_across - 0.012 < width < near
+                lead = params.close_lead_m if expected else 8 * params.close_lead_m
+                self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
+            regulator = GripRegulator(
+                self.snap.gripper_width + 0.0002,
+                rest,
+                rule,
+                params.hold_force_n,
+                params.width_step_m,
+                params.settle_periods,
+            )
+            start = self.robot.time
+            while not regulator.settled:
+                yield
+                state, w = regulator.update(self.snap)
+                self.robot.set_gripper(w, GRIP_FORCE_FLOOR, 0.1)
+                if self.robot.time - start > 3.0:
+                    raise StepFailedError(
+                        f"grip did not settle: {state.value}, forces {np.round(regulator.forces, 1)} N"
+                    )
+            offset = lateral_offset(self.snap.taxels, self.rest_grid, rm.FINGERTIP_PAD_SIZE[0])
+            # Only a round object presses where its axis is; a box's face meets the pads in a
+            # patch whose force the contact solver shares out among its corners at random.
+            if not target.round or offset is None or abs(offset) < LATERAL_TOLERANCE_M:
+                break
+            if laterals >= MAX_LATERAL:
+                break
+            # The grip presses near the pads' edge: the object stands off the fingers' centre line
+            # (across the closing direction, where no re-centre while closing can see it), and a
+            # grip on an edge slips on lifting. Open, move the tool over its axis, close again.
+            laterals += 1
+            edge = abs(offset) > 0.35 * rm.FINGERTIP_PAD_SIZE[0]
+            step = offset + math.copysign(LATERAL_EDGE_EXTRA_M, offset) if edge else offset
+            across = grasp.grasp[:3, 0]
+            self.log.note(
+                self.snap.time, "lateral re-centre", offset_m=round(offset, 4), step_m=round(step, 4)
+            )
+            self.robot.set_gripper(self.snap.gripper_width + 0.012, GRIP_FORCE_FLOOR, 0.1)
+            yield from self.wait(0.25)
+            yield from self.move_line(
+                model, step * across, 0.03, None, self.snap.gripper_width + 0.004, "across"
+            )
+            rest = yield from self.rest_forces()
+            touch = TouchDetector(rest, params.touch_n)
+            recentres, last_side = 0, 0.0
         snap = self.snap
         z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
         if abs(z - grasp.grasp_z) > 1e-3:

@@ -85,6 +85,23 @@ class TouchDetector:
         return self.touching
 
 
+def lateral_offset(taxels: np.ndarray, rest_grid: np.ndarray, pad_width_m: float) -> float | None:
+    """Where across the pads (along the tool's x axis, m from their centre line) the grip presses.
+
+    A round object presses each pad where the pad is nearest its axis: this is how far its
+    centre stands off the fingers' centre line (within the pad's half width; beyond it the
+    contact sits at the pad's edge). None without a clear contact.
+    """
+    grid = np.asarray(taxels, dtype=float) - np.asarray(rest_grid, dtype=float)
+    per_col = np.clip(grid.sum(axis=(0, 1)), 0.0, None)
+    total = float(per_col.sum())
+    if total < 1.0:
+        return None
+    cols = len(per_col)
+    centres = (np.arange(cols) + 0.5) / cols * pad_width_m - pad_width_m / 2
+    return float((centres * per_col).sum() / total)
+
+
 @dataclass(frozen=True)
 class StateRule:
     """The thresholds of the rule-based classifier (N, taxel rows)."""

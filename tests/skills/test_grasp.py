@@ -7,7 +7,7 @@ robot is handed) and to check what happened; the skills never see them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -244,3 +244,36 @@ def test_a_fingertip_landing_on_the_top_is_relieved_and_recentred(tmp_path: Path
     can = out.verdict["objects"][0]
     assert not can["toppled"] and can["max_moved_m"] < 0.005
     assert out.lifted_m > 0.025
+
+
+def test_a_grip_off_the_pads_centre_line_is_remade_over_the_objects_axis(tmp_path: Path) -> None:
+    """An estimate 2.5 cm off across the closing direction: the can presses the pads at their
+    edge (a grip that slipped out on every carry). The taxel columns say how far off it is;
+    the fingers open, the tool moves over the can's axis and closes again."""
+    out = run_skills(one_object_scenario(tmp_path, CAN), pick(True), offset_xy=(0.0, 0.025))
+    assert out.status == Status.SUCCESS, out.reason
+    laterals = [e for e in out.events if e["event"] == "lateral re-centre"]
+    assert laterals, out.events
+    assert out.verdict["objects"][0]["max_moved_m"] < 0.01
+    assert out.lifted_m > 0.025
+
+
+def test_a_top_guessed_from_the_size_class_is_corrected_by_the_pad_rows(tmp_path: Path) -> None:
+    """No top was felt (the height is the size class's 30 cm): the pads close on the bottle's
+    top 2 cm only; the highest pressed row says where its top is, and the grip is made again
+    at the grasp depth below it."""
+    bottle = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1}"
+    path = one_object_scenario(tmp_path, bottle, "bottle")
+
+    def unknown_height(cell):
+        bb = py_trees.blackboard.Client(name="test height")
+        bb.register_key("/grasp/target", Access.WRITE)
+        guess = bb.get("/grasp/target")
+        bb.set("/grasp/target", replace(guess, height=0.30, height_known=False))
+        return pick(True)(cell)
+
+    out = run_skills(path, unknown_height)
+    assert out.status == Status.SUCCESS, out.reason
+    felt = [e for e in out.events if e["event"] == "top felt on the pads"]
+    assert felt and felt[0]["top_z"] == pytest.approx(0.25, abs=0.01)
+    assert not out.verdict["objects"][0]["toppled"]

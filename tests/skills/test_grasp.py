@@ -7,7 +7,7 @@ robot is handed) and to check what happened; the skills never see them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ from tasks.registry import task_names
 from worlds.scenario import load_scenario
 
 CAN = "{name: can, shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}"
+BOX = "{name: box, shape: box, size: [0.06, 0.06, 0.18], mass: 0.25, yaw_deg: 30}"
 GLASS = "{name: glass, shape: cylinder, radius: 0.03, height: 0.15, mass: 0.2, fragile: {break_force_n: 15}}"
 
 
@@ -57,8 +58,10 @@ class Outcome:
     robot_time_s: float
 
 
-def run_skills(scenario_path: Path, make_tree, offset_xy=(0.0, 0.0), max_s: float = 40.0) -> Outcome:
-    """Calibrate, then run the tree on the object's estimate (the truth moved by offset_xy)."""
+def run_skills(
+    scenario_path: Path, make_tree, offset_xy=(0.0, 0.0), max_s: float = 40.0, yaw_error_deg: float = 0.0
+) -> Outcome:
+    """Calibrate, then run the tree on the object's estimate (the truth moved by offset_xy, turned)."""
     scenario = load_scenario(scenario_path, tasks=task_names())
     episode = start_episode(scenario, 1)
     try:
@@ -66,7 +69,12 @@ def run_skills(scenario_path: Path, make_tree, offset_xy=(0.0, 0.0), max_s: floa
         obj = episode.judge.world.objects[0]
         x, y, z0 = obj.initial_position
         estimate = ObjectEstimate(
-            obj.name, (x + offset_xy[0], y + offset_xy[1]), obj.footprint, obj.initial_yaw, obj.height, True
+            obj.name,
+            (x + offset_xy[0], y + offset_xy[1]),
+            obj.footprint,
+            obj.initial_yaw + math.radians(yaw_error_deg),
+            obj.height,
+            obj.shape == "cylinder",
         )
         bb = py_trees.blackboard.Client(name="test setup")
         for key, value in (("/grasp/target", estimate), ("/grasp/hypotheses", [estimate])):
@@ -121,6 +129,17 @@ def test_two_cm_off_blind_pushes_while_haptic_recentres(tmp_path: Path) -> None:
     assert haptic.lifted_m > 0.025
     assert haptic.verdict["objects"][0]["max_moved_m"] < 0.005
     assert any(e["event"] in ("re-centre", "descent correction") for e in haptic.events)
+
+
+def test_a_recentre_the_other_finger_stopped_is_not_undone(tmp_path: Path) -> None:
+    """A box met across a corner (its yaw 15 deg off) is wider than estimated: the first
+    re-centre overshoots until the other finger touches; the fingers then close on it
+    instead of re-centring back and forth."""
+    out = run_skills(one_object_scenario(tmp_path, BOX, "box"), pick(True), (0.01, 0.0), yaw_error_deg=15)
+    assert out.status == Status.SUCCESS, out.reason
+    shifts = [e["shift_m"] for e in out.events if e["event"] == "re-centre"]
+    assert shifts and all(s * shifts[0] > 0 for s in shifts), shifts
+    assert out.verdict["objects"][0]["max_moved_m"] < 0.01
 
 
 def test_haptic_force_regulation_keeps_a_glass_whole(tmp_path: Path) -> None:
@@ -188,3 +207,73 @@ def test_grasp_states_from_finger_forces() -> None:
     grid[:, 6, 2] = 1.0
     assert contact_centroid(grid) == pytest.approx(4.5)
     assert contact_centroid(np.zeros((2, 13, 6))) is None
+
+
+def test_a_retry_lets_go_of_the_last_grip_first(tmp_path: Path) -> None:
+    """A second attempt after a held grasp sets the can down and opens before it moves on.
+
+    The last grip's force loop must stop: left running, it kept closing the empty fingers
+    through the next approach, and they landed on the object's top.
+    """
+
+    def twice(cell):
+        params = GraspParams(haptic_feedback=True)
+        return py_trees.composites.Sequence(
+            "Two Attempts",
+            memory=True,
+            children=[grasp_sequence(cell, params, name="First"), grasp_sequence(cell, params, name="Retry")],
+        )
+
+    out = run_skills(one_object_scenario(tmp_path, CAN), twice)
+    assert out.status == Status.SUCCESS, out.reason
+    assert any(e["event"] == "set down what the last grip held" for e in out.events)
+    assert [e["event"] for e in out.events].count("grip settled") == 2
+    can = out.verdict["objects"][0]
+    assert not can["toppled"] and can["max_moved_m"] < 0.01
+    assert out.lifted_m > 0.025
+
+
+def test_a_fingertip_landing_on_the_top_is_relieved_and_recentred(tmp_path: Path) -> None:
+    """An estimate 3 cm off along the closing axis: a fingertip lands on the can's rim. The
+    haptic descent lets go of the press at once, moves by half the opening towards that
+    finger, opens wider (the landing leaves a radius of doubt) and grasps; the can stays put."""
+    out = run_skills(one_object_scenario(tmp_path, CAN), pick(True), offset_xy=(0.03, 0.0))
+    assert out.status == Status.SUCCESS, out.reason
+    landings = [e for e in out.events if e.get("why") == "a fingertip met the top"]
+    assert len(landings) == 1, out.events
+    can = out.verdict["objects"][0]
+    assert not can["toppled"] and can["max_moved_m"] < 0.005
+    assert out.lifted_m > 0.025
+
+
+def test_a_grip_off_the_pads_centre_line_is_remade_over_the_objects_axis(tmp_path: Path) -> None:
+    """An estimate 2.5 cm off across the closing direction: the can presses the pads at their
+    edge (a grip that slipped out on every carry). The taxel columns say how far off it is;
+    the fingers open, the tool moves over the can's axis and closes again."""
+    out = run_skills(one_object_scenario(tmp_path, CAN), pick(True), offset_xy=(0.0, 0.025))
+    assert out.status == Status.SUCCESS, out.reason
+    laterals = [e for e in out.events if e["event"] == "lateral re-centre"]
+    assert laterals, out.events
+    assert out.verdict["objects"][0]["max_moved_m"] < 0.01
+    assert out.lifted_m > 0.025
+
+
+def test_a_top_guessed_from_the_size_class_is_corrected_by_the_pad_rows(tmp_path: Path) -> None:
+    """No top was felt (the height is the size class's 30 cm): the pads close on the bottle's
+    top 2 cm only; the highest pressed row says where its top is, and the grip is made again
+    at the grasp depth below it."""
+    bottle = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1}"
+    path = one_object_scenario(tmp_path, bottle, "bottle")
+
+    def unknown_height(cell):
+        bb = py_trees.blackboard.Client(name="test height")
+        bb.register_key("/grasp/target", Access.WRITE)
+        guess = bb.get("/grasp/target")
+        bb.set("/grasp/target", replace(guess, height=0.30, height_known=False))
+        return pick(True)(cell)
+
+    out = run_skills(path, unknown_height)
+    assert out.status == Status.SUCCESS, out.reason
+    felt = [e for e in out.events if e["event"] == "top felt on the pads"]
+    assert felt and felt[0]["top_z"] == pytest.approx(0.25, abs=0.01)
+    assert not out.verdict["objects"][0]["toppled"]

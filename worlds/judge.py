@@ -8,8 +8,9 @@ where every object is.
 
 from __future__ import annotations
 
+import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -17,6 +18,7 @@ from scipy.optimize import linear_sum_assignment
 from worlds.scene import PlacedObject, World
 
 TOPPLE_TILT_DEG = 30.0
+TRACK_STEP_M = 0.005  # an object's track gets a point each time it moved this far
 FOUND_M = 0.05  # a hypothesis this close to an object's centre stands for it
 
 
@@ -26,6 +28,7 @@ class _Watch:
     max_force: float = 0.0
     broken_at: float | None = None
     toppled_at: float | None = None
+    track: list[tuple[float, np.ndarray]] = field(default_factory=list)  # (time, position) as it moved
 
 
 class Judge:
@@ -56,6 +59,8 @@ class Judge:
         for obj in self.world.objects:
             watch = self._watch[obj.name]
             pos, tilt = self._pose(obj)
+            if not watch.track or np.linalg.norm(pos - watch.track[-1][1]) > TRACK_STEP_M:
+                watch.track.append((time, pos))
             if not self._in_bin(pos):
                 moved = math.dist(pos[:2], obj.initial_position[:2])
                 watch.max_displacement = max(watch.max_displacement, moved)
@@ -73,11 +78,19 @@ class Judge:
         z0 = self.world.table_height
         return bool(abs(pos[0] - x) < sx / 2 and abs(pos[1] - y) < sy / 2 and z0 < pos[2] < z0 + sz + 0.05)
 
-    def nearest_object(self, point: np.ndarray) -> tuple[str | None, float]:
-        """Which object a world point is on (distance from its surface, approximately)."""
+    def _position_at(self, obj: PlacedObject, time: float | None) -> np.ndarray:
+        """Where the object stood at `time` (now if None): objects move, into the bin too."""
+        track = self._watch[obj.name].track
+        if time is None or not track:
+            return self._pose(obj)[0]
+        k = bisect.bisect_right([t for t, _ in track], time) - 1
+        return track[max(k, 0)][1]
+
+    def nearest_object(self, point: np.ndarray, time: float | None = None) -> tuple[str | None, float]:
+        """Which object a world point is on at `time` (distance from its surface, approximately)."""
         best, best_d = None, math.inf
         for obj in self.world.objects:
-            pos, _ = self._pose(obj)
+            pos = self._position_at(obj, time)
             radius = 0.5 * min(obj.footprint)
             d = max(0.0, math.dist(point[:2], pos[:2]) - radius)
             if point[2] > pos[2] + obj.height / 2:
@@ -100,7 +113,7 @@ class Judge:
             else:
                 ends = np.asarray(contact.get("segment", [contact["point"]] * 2), dtype=float)
                 points = ends[0] + np.linspace(0, 1, 21)[:, None] * (ends[1] - ends[0])
-            candidates = [self.nearest_object(p) for p in points]
+            candidates = [self.nearest_object(p, contact.get("time_s")) for p in points]
             name, distance = min(candidates, key=lambda c: c[1])
             on = name if distance <= match_m else None
             labelled.append({**contact, "object": on, "distance_m": round(distance, 4)})

@@ -71,3 +71,18 @@ def test_a_fragile_object_breaks_when_pressed_harder_than_its_break_force(setup)
             broke_at = step
     report = next(r for r in judge.evaluate()["objects"] if r["name"] == glass.name)
     assert report["broken"] and report["max_force_n"] > glass.break_force_n
+
+
+def test_a_contact_is_labelled_with_the_object_where_it_stood_at_the_time(setup):
+    world, _, judge = setup
+    c = world.client
+    can = world.objects[1]
+    x, y, _ = can.initial_position
+    judge.control_update(0.0)
+    side = [x - 0.5 * can.footprint[0], y, 0.1]  # on its side, where it stood
+    c.resetBasePositionAndOrientation(can.body, (-0.1, 0.8, 0.2), (0, 0, 0, 1))  # carried to the bin
+    judge.control_update(10.0)
+    then, now = ({"point": side, "time_s": 5.0}, {"point": side, "time_s": 12.0})
+    labelled = judge.label_contacts([then, now])
+    assert labelled[0]["object"] == can.name and labelled[0]["distance_m"] < 0.005
+    assert labelled[1]["object"] != can.name

@@ -96,7 +96,8 @@ def test_shipped_objects_are_sized_for_the_sweep(path: Path) -> None:
 
 def test_shipped_scenarios_cover_the_tasks_and_a_fragile_object() -> None:
     by_name = {p.stem: load_scenario(p) for p in shipped_scenario_paths()}
-    assert by_name["default"].task == "skin_check"
+    assert by_name["default"].task == "clear_table"
+    assert by_name["sweep_check"].task == "skin_check"
     assert by_name["explore"].task == "explore_table"
     assert any(o.fragile is not None for o in by_name["fragile"].world.objects)
     assert set(by_name["three_objects"].variants) == {"haptic", "blind"}

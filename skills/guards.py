@@ -66,10 +66,18 @@ def make_guard(spec: GuardSpec, calibration: SkinCalibration | None, start: Snap
     if spec.wrench_force_n is not None:
         limit_w = spec.wrench_force_n
         rest_force = start.wrench[:3].copy()
+        pressing = float(np.linalg.norm(rest_force))
+        if pressing <= limit_w:
 
-        def wrench(snap: Snapshot) -> str | None:
-            f = float(np.linalg.norm(snap.wrench[:3] - rest_force))
-            return f"wrench {f:.1f} N" if f > limit_w else None
+            def wrench(snap: Snapshot) -> str | None:
+                f = float(np.linalg.norm(snap.wrench[:3] - rest_force))
+                return f"wrench {f:.1f} N" if f > limit_w else None
+
+        else:  # started pressing on something: only pressing harder stops it, leaving does not
+
+            def wrench(snap: Snapshot) -> str | None:
+                f = float(np.linalg.norm(snap.wrench[:3]))
+                return f"wrench {f:.1f} N (from {pressing:.1f} N)" if f > pressing + limit_w else None
 
         checks.append(wrench)
     if not checks:

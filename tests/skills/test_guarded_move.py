@@ -133,3 +133,21 @@ def test_a_guarded_move_may_leave_a_touch_but_stops_pressing_harder(bench):
     assert statuses[-1] == Status.SUCCESS and not back.touched  # the touch eased: let go
     _, again = move("Again", sweep_pose(20.0))
     assert again.touched and again.q[0] < sweep_pose(20.0)[0] - math.radians(5)
+
+
+def test_a_wrench_guard_started_pressing_lets_go_and_stops_on_pressing_harder(bench):
+    from dataclasses import replace
+
+    from skills.guards import make_guard
+
+    rest = bench.robot.sense()
+
+    def at(force) -> object:
+        return replace(rest, wrench=np.array([*force, 0.0, 0.0, 0.0]))
+
+    free = make_guard(GuardSpec(pads=None, wrench_force_n=5.0), None, at((0.0, 0.0, 0.0)))
+    assert free(at((0.0, 0.0, 3.0))) is None and free(at((0.0, 4.0, 4.0)))
+    pressing = make_guard(GuardSpec(pads=None, wrench_force_n=5.0), None, at((0.0, 0.0, 48.0)))
+    for easing in (30.0, 18.0, 2.0, 0.0):  # rising off a top: the force falls away
+        assert pressing(at((0.0, 0.0, easing))) is None
+    assert pressing(at((0.0, 0.0, 54.0))) is not None  # pressed harder still

@@ -297,7 +297,10 @@ def object_subtree(
     )
     attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[])
     retry = Attempts("Attempts", attempt, attempts, final=("Where It Stands",))
-    relocalize = OnRetry("On Retry", relocalize_subtree(workcell, localize, keys), retry)
+    # A retry needs where the object stands now; one closing direction pins that down to
+    # about 2 mm (three take 10 s more for the footprint, known already).
+    once = localize.model_copy(update={"directions": 1})
+    relocalize = OnRetry("On Retry", relocalize_subtree(workcell, once, keys), retry)
     attempt.add_children([relocalize, pick_and_place])
     return SimTimeout("Object Budget", retry, duration_s=budget_s), retry
 

@@ -55,7 +55,7 @@ class RobotConfig:
     ft_update_hz: float = 500.0  # above the physics rate: one sample per physics step
     gripper_speed_m_s: float = 0.1
     gripper_force_n: float = 40.0
-    pad_stiffness: float = 3000.0  # N/m; 0 keeps the pads rigid
+    pad_stiffness: float = 1000.0  # N/m per contact point; 0 keeps the pads rigid
     stop_time_s: float = 0.05  # guard stop: a linear velocity ramp to rest
     protective_force_n: float = 150.0  # an unrequested contact force above this stops the arm
 

@@ -245,7 +245,10 @@ class SkinConfig(_Model):
         lag_s: time constant of the first-order lag of the air chamber.
         drift_per_min: slow baseline drift (the pad warms up), Pa per minute.
         baseline: each pad's resting pressure, Pa; a range gives each pad its own.
-        stiffness: contact stiffness of the soft pad, N/m; 0 makes the pads rigid.
+        stiffness: contact stiffness of the soft pad, N/m per contact point; 0 makes the
+            pads rigid. 1000 gives a flat touch (four contact points) about 0.4 N/mm: at
+            3000 a pad lowered onto a 15 N glass at 8 cm/s broke it before the 25 Hz pad
+            could stop the arm.
     """
 
     update_hz: float = Field(25.0, gt=0.0)
@@ -254,7 +257,7 @@ class SkinConfig(_Model):
     lag_s: NonNegative = 0.02
     drift_per_min: float = 1.0
     baseline: PositiveRange = (180.0, 220.0)
-    stiffness: NonNegative = 3000.0
+    stiffness: NonNegative = 1000.0
 
 
 class FingertipConfig(_Model):

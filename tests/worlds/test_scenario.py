@@ -106,7 +106,7 @@ def test_shipped_scenarios_cover_the_tasks_and_a_fragile_object() -> None:
 def test_defaults_are_the_documented_ones(tmp_path: Path) -> None:
     s = load_scenario(write(tmp_path, "name: x\ntask: skin_check\n"))
     assert (s.seed, s.sim.physics_hz, s.sim.control_hz, s.budget.robot_time_s) == (0, 240, 60, 600.0)
-    assert s.robot.skin.baseline == (180.0, 220.0) and s.robot.skin.stiffness == 3000.0
+    assert s.robot.skin.baseline == (180.0, 220.0) and s.robot.skin.stiffness == 1000.0
     assert (s.robot.fingertips.rows, s.robot.fingertips.cols) == (13, 6)
     assert s.robot.ft.force_noise_n <= 5.5 and s.robot.gripper.force_n == 40.0
     assert s.world.table.size == (1.2, 0.9) and s.world.region.x == (0.45, 1.0)

@@ -223,8 +223,9 @@ class ApproachPregrasp(_GraspBehaviour):
         assert self.robot is not None
         grasp: GraspPlan = self.bb.plan
         yield from self.let_go_of_last_grip()
+        # The target's current estimate first: a hypothesis of the same name is the stale one.
         model = collision_model(
-            self.workcell, [*self.others(), grasp.target], self.params.hypothesis_margin_m
+            self.workcell, [grasp.target, *self.others()], self.params.hypothesis_margin_m
         )
         # Open only where the open fingers are clear: back off first if they would not be.
         width = max(grasp.opening, self.snap.gripper_width)
@@ -272,9 +273,35 @@ class ApproachPregrasp(_GraspBehaviour):
                 "lower",
             )
             if motion.reason:
+                yield from self.touched_a_top(model, grasp, rest, width)
                 raise StepFailedError(f"touched above the object: {motion.reason}")
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         self.feedback_message = "above the object"
+
+    def touched_a_top(self, model, grasp: GraspPlan, rest: np.ndarray, width: float) -> Steps:
+        """A finger met a top while lowering to the pre-grasp: the object stands there, not where
+        it was estimated. Off the top at once; the estimate moves under that finger, at the height
+        felt, so that the next attempt grasps it there instead of landing on it again."""
+        snap = self.snap
+        forces = finger_forces(snap.taxels, rest)
+        if float(forces.max()) > self.params.touch_n:
+            side = 1.0 if forces[0] >= forces[1] else -1.0  # the left finger sits at +axis
+        else:
+            side = _finger_on_top(snap)
+        tcp = self.tcp()
+        yield from self.move_line(model, np.array([0.0, 0.0, 0.02]), 0.05, None, width, "off the top")
+        target = as_estimate(self.bb.target)
+        xy = tcp[:2] + side * (width / 2) * grasp.closing_axis[:2]
+        height = float(tcp[2] - TIPS_BELOW_TCP - grasp.table_z)
+        self.bb.target = replace(
+            target.moved_to((float(xy[0]), float(xy[1]))), height=height, height_known=True
+        )
+        self.log.note(
+            snap.time,
+            "top met above the object",
+            moved_to=[round(float(v), 4) for v in xy],
+            height_m=round(height, 3),
+        )
 
     def let_go_of_last_grip(self) -> Steps:
         """A grip a failed attempt left closed: stop its force loop, set the object down, open.
@@ -674,9 +701,12 @@ class CloseHaptic(_GraspBehaviour):
                         f"grip did not settle: {state.value}, forces {np.round(regulator.forces, 1)} N"
                     )
             offset = lateral_offset(self.snap.taxels, self.rest_grid, rm.FINGERTIP_PAD_SIZE[0])
-            # Only a round object presses where its axis is; a box's face meets the pads in a
-            # patch whose force the contact solver shares out among its corners at random.
-            if not target.round or offset is None or abs(offset) < LATERAL_TOLERANCE_M:
+            # A round object presses where its axis is; a box's face meets the pads in a patch
+            # whose force the contact solver shares out among its corners at random, so for a
+            # box only a grip at the pads' very edge counts (a cylinder taken for a box, held
+            # on a chord, slipped out on lifting).
+            edge = offset is not None and abs(offset) > 0.35 * rm.FINGERTIP_PAD_SIZE[0]
+            if offset is None or abs(offset) < LATERAL_TOLERANCE_M or not (target.round or edge):
                 break
             if laterals >= MAX_LATERAL:
                 break
@@ -684,7 +714,6 @@ class CloseHaptic(_GraspBehaviour):
             # (across the closing direction, where no re-centre while closing can see it), and a
             # grip on an edge slips on lifting. Open, move the tool over its axis, close again.
             laterals += 1
-            edge = abs(offset) > 0.35 * rm.FINGERTIP_PAD_SIZE[0]
             step = offset + math.copysign(LATERAL_EDGE_EXTRA_M, offset) if edge else offset
             across = grasp.grasp[:3, 0]
             self.log.note(

@@ -42,7 +42,9 @@ def verify_grip(
     if float(np.min(forces)) < touch_n:
         return Verdict(False, f"a finger pad feels nothing ({np.round(forces, 1)} N)")
     weight = vertical_load([s.wrench[:3] for s in snaps])
-    if weight < min_weight_n:
+    # The lift check weighed it over a longer still window: a light object (1 N) read over a
+    # short one can fall below the threshold on the F/T noise alone while both pads still press.
+    if weight < min_weight_n and grip.weight_n < min_weight_n:
         return Verdict(False, f"no weight on the wrist ({weight:.2f} N)")
     return Verdict(True, f"held: pads {np.round(forces, 1)} N, weight {weight:.2f} N")
 

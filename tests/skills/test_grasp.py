@@ -277,3 +277,22 @@ def test_a_top_guessed_from_the_size_class_is_corrected_by_the_pad_rows(tmp_path
     felt = [e for e in out.events if e["event"] == "top felt on the pads"]
     assert felt and felt[0]["top_z"] == pytest.approx(0.25, abs=0.01)
     assert not out.verdict["objects"][0]["toppled"]
+
+
+def test_a_top_met_above_the_object_moves_the_estimate_for_the_retry(tmp_path: Path) -> None:
+    """An estimate 6 cm off and 8 cm too short: lowering to the pre-grasp, a finger meets the
+    can's top. The attempt fails, but the estimate moves under that finger at the height felt,
+    and the retry grasps the can instead of landing on it again."""
+
+    def with_retry(cell):
+        bb = py_trees.blackboard.Client(name="test short")
+        bb.register_key("/grasp/target", Access.WRITE)
+        bb.set("/grasp/target", replace(bb.get("/grasp/target"), height=0.12))
+        return py_trees.decorators.Retry("Retry", pick(True)(cell), 2)
+
+    out = run_skills(one_object_scenario(tmp_path, CAN), with_retry, offset_xy=(0.06, 0.0), max_s=60.0)
+    assert out.status == Status.SUCCESS, out.reason
+    met = [e for e in out.events if e["event"] == "top met above the object"]
+    assert len(met) == 1 and met[0]["height_m"] == pytest.approx(0.20, abs=0.01), out.events
+    assert not out.verdict["objects"][0]["toppled"]
+    assert out.lifted_m > 0.025

@@ -67,8 +67,10 @@ GRIP_FORCE_FLOOR = rm.GRIP_FORCE_RANGE[0]
 SLOW_ZONE_M = 0.025  # the last part of a haptic descent, where the gripper body may meet a top
 # The body and fingers are rigid: at this speed a top met stops the arm before 150 N.
 SLOW_DESCENT_M_S = 0.008
-TIP_SLOW_ABOVE_M = 0.012  # the slow crossing of the estimated top by the fingertips starts this high
-TIP_SLOW_BELOW_M = 0.006  # and ends this far below it
+TIP_SLOW_ABOVE_M = 0.008  # the slow crossing of the felt top by the fingertips starts this high
+TIP_SLOW_BELOW_M = 0.004  # and ends this far below it (a felt top is known to 1-2 mm)
+# The fingers close slowly (their lead small) only from this much wider than the estimated width.
+CLOSE_SLOW_ABOVE_M = 0.008
 RELIEF_M = 0.004
 LATERAL_TOLERANCE_M = 0.004  # a grip this far off the pads' centre line across them is re-made
 LATERAL_EDGE_EXTRA_M = 0.006  # beyond the offset read at a pad's edge (the object may stand further)
@@ -588,7 +590,7 @@ class CloseHaptic(_GraspBehaviour):
         rest = yield from self.rest_forces()
         model = self.local_model(exclude=grasp.target.name)
         rule = StateRule(params.touch_n, params.hold_force_n[0], params.excessive_force_n, params.slip_rows)
-        near = grasp.width_across + 0.012
+        near = grasp.width_across + CLOSE_SLOW_ABOVE_M
         recentres = 0
         last_side = 0.0
         touch = TouchDetector(rest, params.touch_n)

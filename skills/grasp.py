@@ -72,7 +72,7 @@ TIP_SLOW_BELOW_M = 0.004  # and ends this far below it (a felt top is known to 1
 # The fingers close slowly (their lead small) only from this much wider than the estimated width.
 CLOSE_SLOW_ABOVE_M = 0.008
 RELIEF_M = 0.004
-LATERAL_TOLERANCE_M = 0.004  # a grip this far off the pads' centre line across them is re-made
+LATERAL_TOLERANCE_M = 0.006  # a grip this far off the pads' centre line across them is re-made
 LATERAL_EDGE_EXTRA_M = 0.006  # beyond the offset read at a pad's edge (the object may stand further)
 MAX_LATERAL = 2  # off a contact that stopped a descent, at once
 HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was never felt
@@ -418,6 +418,7 @@ class DescendToGrasp(_GraspBehaviour):
             corrections += 1
             width = snap.gripper_width
             finger = int(np.argmax(forces))
+            sideways = np.zeros(3)
             on_tip = pad and _pressed_at_the_tip(rows[finger])
             if pad and not on_tip:
                 # A pad's inner face met the object's side: it stands off-centre towards that finger.
@@ -432,6 +433,16 @@ class DescendToGrasp(_GraspBehaviour):
                 if on_tip:
                     side = 1.0 if finger == 0 else -1.0
                     shift = width / 2
+                    # Where across the pad's end the rim pressed says which way the object stands
+                    # off the fingers' centre line, where the closing would meet it with the
+                    # fingers' unfelt edges (a light bottle tipped over on them).
+                    across = lateral_offset(
+                        snap.taxels[finger : finger + 1],
+                        self.rest_grid[finger : finger + 1],
+                        rm.FINGERTIP_PAD_SIZE[0],
+                    )
+                    if across is not None and abs(across) > LATERAL_TOLERANCE_M:
+                        sideways = across * grasp.grasp[:3, 0]
                 else:
                     side = torque_side
                     shift = width / 2 + FINGER_THICKNESS * 0.6 + radius
@@ -444,7 +455,13 @@ class DescendToGrasp(_GraspBehaviour):
                 if wider > grasp.opening + 0.002:
                     self.bb.plan = grasp = replace(grasp, opening=wider)
                     yield from self.gripper(wider, GRIP_FORCE_FLOOR, 0.16)
-            self.log.note(snap.time, "descent correction", why=why, shift_m=round(side * shift, 4))
+            self.log.note(
+                snap.time,
+                "descent correction",
+                why=why,
+                shift_m=round(side * shift, 4),
+                across_m=round(float(np.linalg.norm(sideways)), 4),
+            )
             if np.linalg.norm(center + side * shift * axis[:2] - start_xy) > grasp.opening / 2 + 0.02:
                 yield from self.move_line(
                     model, np.array([0.0, 0.0, 0.03]), 0.05, None, grasp.opening, "back off"
@@ -454,7 +471,7 @@ class DescendToGrasp(_GraspBehaviour):
             shift_rest = yield from self.rest_forces(2)
             shift_guard = _one_finger_guard(shift_rest, 1 if side > 0 else 0, params.touch_n)
             yield from self.move_line(
-                model, side * shift * axis, 0.04, shift_guard, grasp.opening, "re-centre"
+                model, side * shift * axis + sideways, 0.04, shift_guard, grasp.opening, "re-centre"
             )
             center = np.array(self.tcp()[:2], dtype=float)
             rest = yield from self.rest_forces()
@@ -591,6 +608,7 @@ class CloseHaptic(_GraspBehaviour):
         model = self.local_model(exclude=grasp.target.name)
         rule = StateRule(params.touch_n, params.hold_force_n[0], params.excessive_force_n, params.slip_rows)
         near = grasp.width_across + CLOSE_SLOW_ABOVE_M
+        far = grasp.width_across - 0.012
         recentres = 0
         last_side = 0.0
         touch = TouchDetector(rest, params.touch_n)
@@ -682,7 +700,7 @@ class CloseHaptic(_GraspBehaviour):
                 # The fingers are position-controlled and stiff: the force at a touch grows with how far
                 # the command leads the fingers, so near the object it leads by half a millimetre only.
                 # Slowly only where the object is expected to be met; through the rest, quickly.
-                expected = grasp.width_across - 0.012 < width < near
+                expected = far < width < near
                 lead = params.close_lead_m if expected else 8 * params.close_lead_m
                 self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
             regulator = GripRegulator(
@@ -721,8 +739,12 @@ class CloseHaptic(_GraspBehaviour):
             self.log.note(
                 self.snap.time, "lateral re-centre", offset_m=round(offset, 4), step_m=round(step, 4)
             )
-            self.robot.set_gripper(self.snap.gripper_width + 0.012, GRIP_FORCE_FLOOR, 0.1)
-            yield from self.wait(0.25)
+            held_at = self.snap.gripper_width
+            self.robot.set_gripper(held_at + 0.012, GRIP_FORCE_FLOOR, 0.1)
+            yield from self.wait(0.2)
+            # The object's width across the fingers is known from the grip now: open only a
+            # little, and close slowly from there (over its axis it is wider than the chord held).
+            near, far = held_at + 0.007, held_at - 0.012
             yield from self.move_line(
                 model, step * across, 0.03, None, self.snap.gripper_width + 0.004, "across"
             )

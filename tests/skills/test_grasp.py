@@ -36,12 +36,13 @@ BOX = "{name: box, shape: box, size: [0.06, 0.06, 0.18], mass: 0.25, yaw_deg: 30
 GLASS = "{name: glass, shape: cylinder, radius: 0.03, height: 0.15, mass: 0.2, fragile: {break_force_n: 15}}"
 
 
-def one_object_scenario(tmp_path: Path, spec: str, name: str = "one") -> Path:
-    """A scenario whose single object stands at (0.70, 0.0): the region is a point."""
+def one_object_scenario(tmp_path: Path, spec: str, name: str = "one", at=(0.70, 0.0)) -> Path:
+    """A scenario whose single object stands at `at` (0.70, 0.0 by default): the region is a point."""
     path = tmp_path / f"{name}.yaml"
+    x, y = at
     path.write_text(
         f"name: {name}\ntask: skin_check\nseed: 1\n"
-        "world:\n  region: {x: [0.70, 0.7001], y: [0.0, 0.0001]}\n"
+        f"world:\n  region: {{x: [{x}, {x + 1e-4}], y: [{y}, {y + 1e-4}]}}\n"
         f"  objects:\n    - {spec}\n"
         "budget: {robot_time_s: 120}\n"
     )
@@ -296,3 +297,18 @@ def test_a_top_met_above_the_object_moves_the_estimate_for_the_retry(tmp_path: P
     assert len(met) == 1 and met[0]["height_m"] == pytest.approx(0.20, abs=0.01), out.events
     assert not out.verdict["objects"][0]["toppled"]
     assert out.lifted_m > 0.025
+
+
+def test_a_landing_at_the_pads_edge_also_moves_the_tool_across(tmp_path: Path) -> None:
+    """A light bottle 3 cm off, mostly across the closing direction: a fingertip lands on its
+    rim at the pad's edge. Shifted along the closing axis alone, the fingers then closed on it
+    at the pads' edge and had to be re-made across twice (5 s); the columns that felt the rim
+    move the tool across with the shift, and the fingers close over its axis at once."""
+    bottle = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1}"
+    path = one_object_scenario(tmp_path, bottle, "bottle", at=(0.6115, 0.3394))
+    out = run_skills(path, pick(True), offset_xy=(0.0158, 0.0266))
+    assert out.status == Status.SUCCESS, out.reason
+    landing = [e for e in out.events if e.get("why") == "a fingertip met the top"]
+    assert landing and landing[0]["across_m"] > 0.005, out.events
+    assert not any(e["event"] == "lateral re-centre" for e in out.events), out.events
+    assert not out.verdict["objects"][0]["toppled"]

@@ -67,10 +67,12 @@ GRIP_FORCE_FLOOR = rm.GRIP_FORCE_RANGE[0]
 SLOW_ZONE_M = 0.025  # the last part of a haptic descent, where the gripper body may meet a top
 # The body and fingers are rigid: at this speed a top met stops the arm before 150 N.
 SLOW_DESCENT_M_S = 0.008
-TIP_SLOW_ABOVE_M = 0.012  # the slow crossing of the estimated top by the fingertips starts this high
-TIP_SLOW_BELOW_M = 0.006  # and ends this far below it
+TIP_SLOW_ABOVE_M = 0.008  # the slow crossing of the felt top by the fingertips starts this high
+TIP_SLOW_BELOW_M = 0.004  # and ends this far below it (a felt top is known to 1-2 mm)
+# The fingers close slowly (their lead small) only from this much wider than the estimated width.
+CLOSE_SLOW_ABOVE_M = 0.008
 RELIEF_M = 0.004
-LATERAL_TOLERANCE_M = 0.004  # a grip this far off the pads' centre line across them is re-made
+LATERAL_TOLERANCE_M = 0.006  # a grip this far off the pads' centre line across them is re-made
 LATERAL_EDGE_EXTRA_M = 0.006  # beyond the offset read at a pad's edge (the object may stand further)
 MAX_LATERAL = 2  # off a contact that stopped a descent, at once
 HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was never felt
@@ -223,8 +225,9 @@ class ApproachPregrasp(_GraspBehaviour):
         assert self.robot is not None
         grasp: GraspPlan = self.bb.plan
         yield from self.let_go_of_last_grip()
+        # The target's current estimate first: a hypothesis of the same name is the stale one.
         model = collision_model(
-            self.workcell, [*self.others(), grasp.target], self.params.hypothesis_margin_m
+            self.workcell, [grasp.target, *self.others()], self.params.hypothesis_margin_m
         )
         # Open only where the open fingers are clear: back off first if they would not be.
         width = max(grasp.opening, self.snap.gripper_width)
@@ -272,9 +275,35 @@ class ApproachPregrasp(_GraspBehaviour):
                 "lower",
             )
             if motion.reason:
+                yield from self.touched_a_top(model, grasp, rest, width)
                 raise StepFailedError(f"touched above the object: {motion.reason}")
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         self.feedback_message = "above the object"
+
+    def touched_a_top(self, model, grasp: GraspPlan, rest: np.ndarray, width: float) -> Steps:
+        """A finger met a top while lowering to the pre-grasp: the object stands there, not where
+        it was estimated. Off the top at once; the estimate moves under that finger, at the height
+        felt, so that the next attempt grasps it there instead of landing on it again."""
+        snap = self.snap
+        forces = finger_forces(snap.taxels, rest)
+        if float(forces.max()) > self.params.touch_n:
+            side = 1.0 if forces[0] >= forces[1] else -1.0  # the left finger sits at +axis
+        else:
+            side = _finger_on_top(snap)
+        tcp = self.tcp()
+        yield from self.move_line(model, np.array([0.0, 0.0, 0.02]), 0.05, None, width, "off the top")
+        target = as_estimate(self.bb.target)
+        xy = tcp[:2] + side * (width / 2) * grasp.closing_axis[:2]
+        height = float(tcp[2] - TIPS_BELOW_TCP - grasp.table_z)
+        self.bb.target = replace(
+            target.moved_to((float(xy[0]), float(xy[1]))), height=height, height_known=True
+        )
+        self.log.note(
+            snap.time,
+            "top met above the object",
+            moved_to=[round(float(v), 4) for v in xy],
+            height_m=round(height, 3),
+        )
 
     def let_go_of_last_grip(self) -> Steps:
         """A grip a failed attempt left closed: stop its force loop, set the object down, open.
@@ -389,6 +418,7 @@ class DescendToGrasp(_GraspBehaviour):
             corrections += 1
             width = snap.gripper_width
             finger = int(np.argmax(forces))
+            sideways = np.zeros(3)
             on_tip = pad and _pressed_at_the_tip(rows[finger])
             if pad and not on_tip:
                 # A pad's inner face met the object's side: it stands off-centre towards that finger.
@@ -403,6 +433,16 @@ class DescendToGrasp(_GraspBehaviour):
                 if on_tip:
                     side = 1.0 if finger == 0 else -1.0
                     shift = width / 2
+                    # Where across the pad's end the rim pressed says which way the object stands
+                    # off the fingers' centre line, where the closing would meet it with the
+                    # fingers' unfelt edges (a light bottle tipped over on them).
+                    across = lateral_offset(
+                        snap.taxels[finger : finger + 1],
+                        self.rest_grid[finger : finger + 1],
+                        rm.FINGERTIP_PAD_SIZE[0],
+                    )
+                    if across is not None and abs(across) > LATERAL_TOLERANCE_M:
+                        sideways = across * grasp.grasp[:3, 0]
                 else:
                     side = torque_side
                     shift = width / 2 + FINGER_THICKNESS * 0.6 + radius
@@ -415,7 +455,13 @@ class DescendToGrasp(_GraspBehaviour):
                 if wider > grasp.opening + 0.002:
                     self.bb.plan = grasp = replace(grasp, opening=wider)
                     yield from self.gripper(wider, GRIP_FORCE_FLOOR, 0.16)
-            self.log.note(snap.time, "descent correction", why=why, shift_m=round(side * shift, 4))
+            self.log.note(
+                snap.time,
+                "descent correction",
+                why=why,
+                shift_m=round(side * shift, 4),
+                across_m=round(float(np.linalg.norm(sideways)), 4),
+            )
             if np.linalg.norm(center + side * shift * axis[:2] - start_xy) > grasp.opening / 2 + 0.02:
                 yield from self.move_line(
                     model, np.array([0.0, 0.0, 0.03]), 0.05, None, grasp.opening, "back off"
@@ -425,7 +471,7 @@ class DescendToGrasp(_GraspBehaviour):
             shift_rest = yield from self.rest_forces(2)
             shift_guard = _one_finger_guard(shift_rest, 1 if side > 0 else 0, params.touch_n)
             yield from self.move_line(
-                model, side * shift * axis, 0.04, shift_guard, grasp.opening, "re-centre"
+                model, side * shift * axis + sideways, 0.04, shift_guard, grasp.opening, "re-centre"
             )
             center = np.array(self.tcp()[:2], dtype=float)
             rest = yield from self.rest_forces()
@@ -561,7 +607,8 @@ class CloseHaptic(_GraspBehaviour):
         rest = yield from self.rest_forces()
         model = self.local_model(exclude=grasp.target.name)
         rule = StateRule(params.touch_n, params.hold_force_n[0], params.excessive_force_n, params.slip_rows)
-        near = grasp.width_across + 0.012
+        near = grasp.width_across + CLOSE_SLOW_ABOVE_M
+        far = grasp.width_across - 0.012
         recentres = 0
         last_side = 0.0
         touch = TouchDetector(rest, params.touch_n)
@@ -653,7 +700,7 @@ class CloseHaptic(_GraspBehaviour):
                 # The fingers are position-controlled and stiff: the force at a touch grows with how far
                 # the command leads the fingers, so near the object it leads by half a millimetre only.
                 # Slowly only where the object is expected to be met; through the rest, quickly.
-                expected = grasp.width_across - 0.012 < width < near
+                expected = far < width < near
                 lead = params.close_lead_m if expected else 8 * params.close_lead_m
                 self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
             regulator = GripRegulator(
@@ -674,9 +721,12 @@ class CloseHaptic(_GraspBehaviour):
                         f"grip did not settle: {state.value}, forces {np.round(regulator.forces, 1)} N"
                     )
             offset = lateral_offset(self.snap.taxels, self.rest_grid, rm.FINGERTIP_PAD_SIZE[0])
-            # Only a round object presses where its axis is; a box's face meets the pads in a
-            # patch whose force the contact solver shares out among its corners at random.
-            if not target.round or offset is None or abs(offset) < LATERAL_TOLERANCE_M:
+            # A round object presses where its axis is; a box's face meets the pads in a patch
+            # whose force the contact solver shares out among its corners at random, so for a
+            # box only a grip at the pads' very edge counts (a cylinder taken for a box, held
+            # on a chord, slipped out on lifting).
+            edge = offset is not None and abs(offset) > 0.35 * rm.FINGERTIP_PAD_SIZE[0]
+            if offset is None or abs(offset) < LATERAL_TOLERANCE_M or not (target.round or edge):
                 break
             if laterals >= MAX_LATERAL:
                 break
@@ -684,14 +734,17 @@ class CloseHaptic(_GraspBehaviour):
             # (across the closing direction, where no re-centre while closing can see it), and a
             # grip on an edge slips on lifting. Open, move the tool over its axis, close again.
             laterals += 1
-            edge = abs(offset) > 0.35 * rm.FINGERTIP_PAD_SIZE[0]
             step = offset + math.copysign(LATERAL_EDGE_EXTRA_M, offset) if edge else offset
             across = grasp.grasp[:3, 0]
             self.log.note(
                 self.snap.time, "lateral re-centre", offset_m=round(offset, 4), step_m=round(step, 4)
             )
-            self.robot.set_gripper(self.snap.gripper_width + 0.012, GRIP_FORCE_FLOOR, 0.1)
-            yield from self.wait(0.25)
+            held_at = self.snap.gripper_width
+            self.robot.set_gripper(held_at + 0.012, GRIP_FORCE_FLOOR, 0.1)
+            yield from self.wait(0.2)
+            # The object's width across the fingers is known from the grip now: open only a
+            # little, and close slowly from there (over its axis it is wider than the chord held).
+            near, far = held_at + 0.007, held_at - 0.012
             yield from self.move_line(
                 model, step * across, 0.03, None, self.snap.gripper_width + 0.004, "across"
             )

@@ -3,8 +3,8 @@
 Run from the repository root: ``python bench/explore.py`` (``--episodes`` 10, ``--seed``,
 ``--workers``, ``--scenario``). Each seed runs the explore_table task twice: whole-body
 (the cane sweeps the table, then cane-tip passes look into its shadows) and the
-scenario's ``ee_only`` variant (cane-tip passes alone); both then localize every
-hypothesis the same way. Prints per variant the objects found, false positives,
+scenario's ``ee_only`` variant (the gripper alone sweeps straight guarded lines, no arm
+pad); both then localize every hypothesis the same way. Prints per variant the objects found, false positives,
 toppled/pushed objects, the median position, size, yaw and height errors of the
 found ones (the judge's matching), the median robot time of the whole task and of
 its searching part (the sweeps), and the ratio of end-effector to whole-body search

@@ -123,6 +123,32 @@ class CoverageMap:
                 self.covered |= hit
         return new
 
+    def mark_band(self, start: np.ndarray, stop: np.ndarray, half_width: float) -> int:
+        """Cover what a tool's straight front passed over: from start to stop (x, y), half_width across.
+
+        An object of the size class centred less than its half-width beyond the front, or
+        beside the front's ends, would have been met (less the stopping margin where certain).
+        """
+        start, stop = np.asarray(start, float)[:2], np.asarray(stop, float)[:2]
+        d = stop - start
+        length = float(np.linalg.norm(d))
+        if length < 1e-6:
+            return 0
+        d /= length
+        rel = np.stack([self.x - start[0], self.y - start[1]], axis=1)
+        along, across = rel @ d, np.abs(rel @ np.array([-d[1], d[0]]))
+        new = 0
+        for strict in (False, True):
+            r = self.params.object_min_half_width
+            grow = max(0.0, r - FREE_MARGIN_M) if strict else r
+            hit = (along >= 0.0) & (along <= length + grow) & (across <= half_width + grow)
+            if strict:
+                self.free |= hit
+            else:
+                new = int((hit & ~self.covered).sum())
+                self.covered |= hit
+        return new
+
     def explain(self, points: list[tuple[float, float, float]]) -> None:
         """Cells this close to a felt point belong to the object felt there."""
         if self.params.explained_m <= 0:

@@ -42,8 +42,9 @@ class SweepParams(BaseModel):
     """Sweep settings (scenario: `skills: {sweep: {...}}`).
 
     `mode`: "whole_body" sweeps the cane first and then cane tips where the cane was
-    blocked; "ee_only" is the end-effector baseline: only the wrist and gripper sweep
-    (tip arcs over the whole region, no cane).
+    blocked; "ee_only" is the end-effector baseline: the gripper alone sweeps straight
+    tool lines over the region (`skills.sweep_ee`), its wrist F/T and finger taxels the
+    only touch sensors. The `ee_` settings are that baseline's.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -70,6 +71,18 @@ class SweepParams(BaseModel):
     min_pass_cells: int = Field(30, ge=1)  # a tip pass must reach this many unexplored cells
     explained_m: float = Field(0.05, ge=0.0)  # cells this close to a felt point belong to its object
     max_tip_passes: int = Field(12, ge=0)
+    # The end-effector baseline (`skills.sweep_ee`): straight guarded tool lines, the gripper alone.
+    ee_speed_m_s: float = Field(0.15, gt=0.0, le=0.5)  # the tool along a line (its wrist torque is quick)
+    ee_tip_height_m: float = Field(0.015, gt=0.0)  # the fingers' lowest point above the table (m)
+    ee_tilt_deg: float = Field(20.0, ge=0.0, le=30.0)  # fingertips ahead of the gripper body
+    ee_width_m: float = Field(0.035, ge=0.0)  # finger opening: narrower than the narrowest object
+    ee_push_n: float = Field(0.25, gt=0.0)  # a push this strong at the fingertips stops the line
+    ee_force_n: float = Field(3.0, gt=0.0)  # and any wrist force change this large
+    ee_overlap_m: float = Field(0.005, ge=0.0)  # neighbouring lines' reach overlaps by this
+    ee_hop_m: float = Field(0.2, gt=0.0)  # past a touch, from the touching front to the landing (m)
+    ee_lower_speed_m_s: float = Field(0.1, gt=0.0)  # down onto ground not known free
+    ee_free_lower_speed_m_s: float = Field(0.3, gt=0.0)  # down onto ground known free
+    ee_move_speed_m_s: float = Field(0.5, gt=0.0)  # above everything expected
 
 
 def heading(pan: float) -> float:

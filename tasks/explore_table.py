@@ -8,7 +8,8 @@ contacts into object hypotheses (`skills.clustering`), and probes each hypothesi
 its outline from four directions. It ends with a list of hypotheses, each with a
 position, an oriented footprint (size, yaw), a height and a confidence.
 The `ee_only` variant is the paper's baseline: the same, searching with the
-end-effector alone (cane-tip passes over the whole table, no cane).
+end-effector alone (`skills.sweep_ee`: straight guarded lines of the gripper over the
+table, the wrist F/T and the finger taxels its only touch sensors, no arm pad).
 
 Randomized: object positions, yaws, sizes, masses and frictions (per the scenario),
 pad baselines, drift and noise.
@@ -33,6 +34,7 @@ from skills.clustering import ClusterContacts, ClusterParams
 from skills.localize import LocalizeHypotheses, LocalizeParams
 from skills.sim_timeout import SimTimeout
 from skills.sweep import SweepTable
+from skills.sweep_ee import EndEffectorSweep
 from skills.sweep_plan import SweepParams
 from skills.workcell import Workcell
 from tasks.params import skill_params
@@ -121,7 +123,8 @@ def explore_subtree(
     gripper pins them down, and only then do cane-tip passes look into the shadows behind
     them (their footprints and heights known, the tips' raised forearms can pass over the
     short ones), and whatever those find is clustered and localized in turn. End-effector
-    only (`sweep.mode: ee_only`): the same, the first sweep being tip passes over the table.
+    only (`sweep.mode: ee_only`): the gripper's lines over the table are the search (they
+    leave no shadows: the shadow sweep has nothing to add), then the same localization.
     Sim-time budgets are shares of the scenario's robot-time budget.
     """
     k = dict(KEYS if keys is None else keys)
@@ -133,7 +136,8 @@ def explore_subtree(
     localize_params = skill_params(scenario, "localize", LocalizeParams)
 
     def sweep(name: str, phase: str, share: float) -> py_trees.behaviour.Behaviour:
-        behaviour = SweepTable(
+        kind = SweepTable if sweep_params.mode == "whole_body" else EndEffectorSweep
+        behaviour = kind(
             name,
             workcell,
             sweep_params,
@@ -174,8 +178,8 @@ def explore_subtree(
             name.lower(), SimTimeout(f"{name} Budget", behaviour, budget * share), k["phases_key"]
         )
 
-    # The first sweep is the cane's (whole body) or the tips' over the whole table (end-effector
-    # only); either way what it found is pinned down before the tips look into what is left.
+    # The first sweep is the cane's (whole body) or the gripper's lines (end-effector only);
+    # either way what it found is pinned down before the tips look into what is left.
     first = "cane" if sweep_params.mode == "whole_body" else "all"
     children = [
         sweep("Sweep", first, 0.25),

@@ -31,6 +31,6 @@ world:
       friction: [0.8, 1.0]
 budget: {robot_time_s: 900}
 variants:
-  # The paper's baseline: search with the end-effector alone (the wrist and gripper
-  # sweep the whole table in cane-tip passes, the arm's pads never low).
+  # The paper's baseline: search with the end-effector alone (the gripper sweeps straight
+  # guarded lines over the table, its wrist F/T and finger taxels the only touch sensors).
   ee_only: {skills: {sweep: {mode: ee_only}}}

@@ -36,6 +36,8 @@ from robots.kinematics import ik, tool_pose
 from robots.snapshot import Snapshot
 from skills.grasp_motion import RobotProcedure, StepFailedError, Steps, timed_line
 from skills.grasp_plan import (
+    FINGER_THICKNESS,
+    MAX_OPENING,
     PAD_HALF_LENGTH,
     TIPS_BELOW_TCP,
     GraspParams,
@@ -47,7 +49,15 @@ from skills.grasp_plan import (
     down_pose,
     plan_grasp,
 )
-from skills.grasp_state import GraspState, GripRegulator, StateRule, contact_centroid, finger_forces
+from skills.grasp_state import (
+    GraspState,
+    GripRegulator,
+    StateRule,
+    TouchDetector,
+    contact_centroid,
+    finger_forces,
+    lateral_offset,
+)
 from skills.guards import GuardSpec
 from skills.motion.cartesian import straight_line
 from skills.motion.planner import plan as plan_joints
@@ -57,6 +67,12 @@ GRIP_FORCE_FLOOR = rm.GRIP_FORCE_RANGE[0]
 SLOW_ZONE_M = 0.025  # the last part of a haptic descent, where the gripper body may meet a top
 # The body and fingers are rigid: at this speed a top met stops the arm before 150 N.
 SLOW_DESCENT_M_S = 0.008
+TIP_SLOW_ABOVE_M = 0.012  # the slow crossing of the estimated top by the fingertips starts this high
+TIP_SLOW_BELOW_M = 0.006  # and ends this far below it
+RELIEF_M = 0.004
+LATERAL_TOLERANCE_M = 0.004  # a grip this far off the pads' centre line across them is re-made
+LATERAL_EDGE_EXTRA_M = 0.006  # beyond the offset read at a pad's edge (the object may stand further)
+MAX_LATERAL = 2  # off a contact that stopped a descent, at once
 HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was never felt
 REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
@@ -88,6 +104,10 @@ class Grip:
     state: str = ""
     regulator: GripRegulator | None = None
     holding: bool = True
+    grasp_tcp: tuple[float, float, float] | None = None
+    """Where the TCP closed on the object (m, world)."""
+    lifted_m: float = 0.0
+    """How far the object has been lifted from where it stood (the lift check's)."""
 
 
 def mean_force(samples: list[np.ndarray]) -> np.ndarray:
@@ -149,16 +169,27 @@ class _GraspBehaviour(RobotProcedure):
         hypotheses = self.bb.get("hypotheses") if self.bb.exists("hypotheses") else []
         return [as_estimate(h, f"h{i}") for i, h in enumerate(hypotheses or [])]
 
+    def tcp(self) -> np.ndarray:
+        """Where the TCP is commanded to be (m, world)."""
+        assert self.robot is not None
+        base = np.eye(4)
+        base[2, 3] = self.workcell.table_height
+        return tool_pose(self.robot.commanded_q, base)[:3, 3]
+
     def local_model(self, exclude: str):
         return collision_model(self.workcell, self.others(), self.params.hypothesis_margin_m, exclude=exclude)
 
     def rest_forces(self, samples: int = 3) -> Steps:
-        """The finger pads' reading before a touch (their noise floor), over a few taxel updates."""
-        readings = []
+        """The finger pads' reading before a touch (their noise floor), over a few taxel updates.
+
+        The mean grid is kept as ``rest_grid`` for readings across the pads.
+        """
+        grids = []
         for _ in range(samples):
-            readings.append(finger_forces(self.snap.taxels))
+            grids.append(np.asarray(self.snap.taxels, dtype=float))
             yield
-        return np.mean(readings, axis=0)
+        self.rest_grid = np.mean(grids, axis=0)
+        return finger_forces(self.rest_grid)
 
 
 class PlanGrasp(_GraspBehaviour):
@@ -191,6 +222,7 @@ class ApproachPregrasp(_GraspBehaviour):
     def steps(self) -> Steps:
         assert self.robot is not None
         grasp: GraspPlan = self.bb.plan
+        yield from self.let_go_of_last_grip()
         model = collision_model(
             self.workcell, [*self.others(), grasp.target], self.params.hypothesis_margin_m
         )
@@ -230,7 +262,7 @@ class ApproachPregrasp(_GraspBehaviour):
             raise StepFailedError(f"touched on the way: {motion.reason}")
         if goals and above[2, 3] > grasp.pregrasp[2, 3] + 0.005:
             wrist_rest = self.snap.wrench[:3].copy()
-            rest = finger_forces(self.snap.taxels)
+            rest = yield from self.rest_forces()
             motion = yield from self.move_line(
                 model,
                 grasp.pregrasp,
@@ -243,6 +275,33 @@ class ApproachPregrasp(_GraspBehaviour):
                 raise StepFailedError(f"touched above the object: {motion.reason}")
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         self.feedback_message = "above the object"
+
+    def let_go_of_last_grip(self) -> Steps:
+        """A grip a failed attempt left closed: stop its force loop, set the object down, open.
+
+        Without this the regulator of the last grip would go on closing the fingers through
+        the next approach and descent (it finds no contact there and keeps narrowing), and
+        an object still lifted in the fingers would be dropped from the lift height.
+        """
+        assert self.robot is not None
+        grip: Grip | None = self.bb.get("grip") if self.bb.exists("grip") else None
+        if grip is None or not grip.holding:
+            return
+        grip.holding = False
+        if grip.grasp_tcp is not None and grip.lifted_m > 0.0:
+            here = self.tcp()
+            drop = here[2] - grip.grasp_tcp[2]
+            near = math.dist(here[:2], grip.grasp_tcp[:2]) < 0.01
+            if near and 0.0 < drop < grip.lifted_m + 0.01:
+                model = self.local_model(exclude=as_estimate(self.bb.target).name)
+                wrist_rest = self.snap.wrench[:3].copy()
+                down = np.array([0.0, 0.0, -(drop - 0.003)])
+                yield from self.move_line(
+                    model, down, 0.04, _wrist_guard(wrist_rest), self.snap.gripper_width + 0.01, "set down"
+                )
+                self.log.note(self.snap.time, "set down what the last grip held")
+        yield from self.gripper(self.snap.gripper_width + 0.02, GRIP_FORCE_FLOOR, 0.16)
+        grip.lifted_m = 0.0
 
     def back_off(self, model, width: float) -> Steps:
         """Straight up until the arm is clear of every hypothesis (it may end a sweep among them)."""
@@ -295,29 +354,32 @@ class DescendToGrasp(_GraspBehaviour):
         wrist_rest = self.snap.wrench[:3].copy()
         corrections = 0
         grasp_z = grasp.grasp_z
+        top = grasp.table_z + target.height if target.height_known else None
         while True:
             guard = _touch_guard(rest, params.touch_n, wrist_rest)
-            z_now = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
             motion = None
-            if z_now > grasp_z + SLOW_ZONE_M + 0.005:
-                # Quickly while the gripper body is surely above the top, slowly where it may meet it.
-                goal = down_pose((center[0], center[1], grasp_z + SLOW_ZONE_M), grasp.closing_yaw)
-                motion = yield from self.move_line(
-                    model, goal, params.descent_speed_m_s, guard, grasp.opening, "descent"
-                )
+            for z_goal, speed in _descent_stages(self.tcp()[2], grasp_z, top, params.descent_speed_m_s):
+                goal = down_pose((center[0], center[1], z_goal), grasp.closing_yaw)
+                motion = yield from self.move_line(model, goal, speed, guard, grasp.opening, "descent")
+                if motion.reason:
+                    break
             if motion is None or not motion.reason:
-                goal = down_pose((center[0], center[1], grasp_z), grasp.closing_yaw)
-                motion = yield from self.move_line(
-                    model, goal, SLOW_DESCENT_M_S, guard, grasp.opening, "descent"
-                )
-            if not motion.reason:
                 break
-            z_stop = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
-            no_pad = float(finger_forces(self.snap.taxels, rest).max()) < params.touch_n
-            if no_pad and motion.reason.startswith("wrist") and z_stop < grasp_z + SLOW_ZONE_M + 0.005:
+            # What the touch felt, read while still in contact; then off it at once: the arm
+            # stopped a fraction of a millimetre into a rigid contact holds that press.
+            snap = self.snap
+            forces = finger_forces(snap.taxels, rest)
+            rows = np.asarray(snap.taxels, dtype=float).sum(axis=2) - rest[:, None] / snap.taxels.shape[1]
+            torque_side = _finger_on_top(snap)
+            z_stop = float(self.tcp()[2])
+            yield from self.move_line(
+                model, np.array([0.0, 0.0, RELIEF_M]), 0.03, None, grasp.opening, "relieve"
+            )
+            pad = float(forces.max()) > params.touch_n
+            if not pad and motion.reason.startswith("wrist") and z_stop < grasp_z + SLOW_ZONE_M + 0.005:
                 # The body met a top above the estimate: the object is taller. Grasp from here.
                 grasp_z = z_stop + 0.015
-                up = np.array([0.0, 0.0, grasp_z - z_stop])
+                up = np.array([0.0, 0.0, grasp_z - self.tcp()[2]])
                 yield from self.move_line(model, up, 0.02, None, grasp.opening, "back off the top")
                 self.log.note(self.snap.time, "taller than estimated", grasp_z=round(grasp_z, 3))
                 self.bb.plan = grasp = replace(grasp, grasp_z=grasp_z)
@@ -325,41 +387,93 @@ class DescendToGrasp(_GraspBehaviour):
             if corrections >= params.max_recentre:
                 raise StepFailedError(f"still touching after {corrections} corrections: {motion.reason}")
             corrections += 1
-            snap = self.snap
-            forces = finger_forces(snap.taxels, rest)
             width = snap.gripper_width
-            if forces.max() > params.touch_n:
-                side = 1.0 if forces[0] >= forces[1] else -1.0  # left finger sits at +axis
+            finger = int(np.argmax(forces))
+            on_tip = pad and _pressed_at_the_tip(rows[finger])
+            if pad and not on_tip:
+                # A pad's inner face met the object's side: it stands off-centre towards that finger.
+                side = 1.0 if finger == 0 else -1.0  # the left finger sits at +axis
                 shift = max(0.004, width / 2 - grasp.width_across / 2)
                 why = "a finger pad touched"
             else:
-                # A finger landed on the top: the wrist torque about the tool x axis says which.
-                side = _finger_on_top(snap)
-                shift = width / 2
+                # A fingertip landed on the top: the object stands under that finger. On the pad
+                # (the finger's inner 4 mm) its centre lies within a radius of the pad; on the
+                # finger's outer part alone (only the wrist felt it) a radius beyond it.
+                radius = grasp.width_across / 2
+                if on_tip:
+                    side = 1.0 if finger == 0 else -1.0
+                    shift = width / 2
+                else:
+                    side = torque_side
+                    shift = width / 2 + FINGER_THICKNESS * 0.6 + radius
                 why = "a fingertip met the top"
                 yield from self.move_line(
-                    model, np.array([0.0, 0.0, 0.02]), 0.05, None, grasp.opening, "back off"
+                    model, np.array([0.0, 0.0, 0.015]), 0.05, None, grasp.opening, "back off"
                 )
+                # A radius of doubt about the centre is more than the opening's margin: open wider.
+                wider = min(MAX_OPENING, grasp.width_across + 2 * (radius + 0.01))
+                if wider > grasp.opening + 0.002:
+                    self.bb.plan = grasp = replace(grasp, opening=wider)
+                    yield from self.gripper(wider, GRIP_FORCE_FLOOR, 0.16)
             self.log.note(snap.time, "descent correction", why=why, shift_m=round(side * shift, 4))
-            if np.linalg.norm(center + side * shift * axis[:2] - start_xy) > grasp.opening / 2:
+            if np.linalg.norm(center + side * shift * axis[:2] - start_xy) > grasp.opening / 2 + 0.02:
                 yield from self.move_line(
                     model, np.array([0.0, 0.0, 0.03]), 0.05, None, grasp.opening, "back off"
                 )
                 raise StepFailedError(f"the object is not where it was estimated ({why} {corrections} times)")
             # The shift lifts the touching finger off; the other one moves in, so it is guarded.
-            shift_rest = finger_forces(self.snap.taxels)
+            shift_rest = yield from self.rest_forces(2)
             shift_guard = _one_finger_guard(shift_rest, 1 if side > 0 else 0, params.touch_n)
-            motion = yield from self.move_line(
+            yield from self.move_line(
                 model, side * shift * axis, 0.04, shift_guard, grasp.opening, "re-centre"
             )
-            moved_xy = tool_pose(self.robot.commanded_q, model.base_pose)[:2, 3]
-            center = np.array(moved_xy, dtype=float)
+            center = np.array(self.tcp()[:2], dtype=float)
             rest = yield from self.rest_forces()
+            wrist_rest = self.snap.wrench[:3].copy()
         moved = target.moved_to((float(center[0]), float(center[1])))
         if moved != target:
             self.bb.target = moved
             self.bb.plan = _replace_target(grasp, moved)
         self.feedback_message = f"at the grasp pose after {corrections} corrections"
+
+
+def _descent_stages(
+    z_now: float, grasp_z: float, top: float | None, fast_m_s: float
+) -> list[tuple[float, float]]:
+    """The descent as (TCP height, speed) stages, from z_now down to grasp_z.
+
+    Slowly where something may be met: where the fingertips cross the estimated top
+    (a fingertip lands on it when the estimate is off by more than the opening's margin),
+    or, when no top was felt, where the gripper body comes near the grasp height (the
+    object may be taller than the size class says); quickly elsewhere.
+    """
+    if top is not None:
+        # A top that was felt is known to a few mm: the body, 2 cm above it at the grasp, is
+        # clear of it; the fingertips cross it where they might land on it.
+        tips_at = top + TIPS_BELOW_TCP
+        slow = [(tips_at + TIP_SLOW_ABOVE_M, tips_at - TIP_SLOW_BELOW_M)]
+    else:
+        slow = [(grasp_z + SLOW_ZONE_M, grasp_z)]
+    stages: list[tuple[float, float]] = []
+    z = z_now
+    for high, low in sorted(slow, reverse=True):
+        high, low = min(high, z), max(low, grasp_z)
+        if high < low:
+            continue
+        if z > high + 0.002:
+            stages.append((high, fast_m_s))
+        stages.append((low, SLOW_DESCENT_M_S))
+        z = low
+    if z > grasp_z + 0.0005:
+        stages.append((grasp_z, fast_m_s))
+    return stages
+
+
+def _pressed_at_the_tip(rows: np.ndarray) -> bool:
+    """Whether a pad's force sits in its rows nearest the fingertip (a landing on a top)."""
+    rows = np.clip(np.asarray(rows, dtype=float), 0.0, None)
+    total = float(rows.sum())
+    return total > 0 and float(rows[-3:].sum()) > 0.6 * total
 
 
 def _replace_target(grasp: GraspPlan, target: ObjectEstimate) -> GraspPlan:
@@ -380,14 +494,23 @@ def _replace_target(grasp: GraspPlan, target: ObjectEstimate) -> GraspPlan:
 
 
 def _touch_guard(rest: np.ndarray, touch_n: float, wrist_rest: np.ndarray):
+    touch = TouchDetector(rest, touch_n)
+
     def guard(snap: Snapshot) -> str | None:
-        forces = finger_forces(snap.taxels, rest)
-        if forces.max() > touch_n:
-            return f"finger pad touch ({forces.max():.1f} N)"
+        if touch.update(snap.taxels).any():
+            return f"finger pad touch ({touch.forces.max():.1f} N)"
         push = float(np.linalg.norm(snap.wrench[:3] - wrist_rest))
         if push > WRIST_TOUCH_N:
             return f"wrist touch ({push:.1f} N)"
         return None
+
+    return guard
+
+
+def _wrist_guard(wrist_rest: np.ndarray, limit_n: float = WRIST_TOUCH_N):
+    def guard(snap: Snapshot) -> str | None:
+        push = float(np.linalg.norm(snap.wrench[:3] - wrist_rest))
+        return f"wrist touch ({push:.1f} N)" if push > limit_n else None
 
     return guard
 
@@ -415,7 +538,10 @@ class CloseBlind(_GraspBehaviour):
         rest = yield from self.rest_forces()
         yield from self.gripper(0.0, self.params.force_n, 0.1)
         snap = self.snap
-        self.bb.grip = Grip(0.0, rest, haptic=False, state="closed")
+        tcp = self.tcp()
+        self.bb.grip = Grip(
+            0.0, rest, haptic=False, state="closed", grasp_tcp=(float(tcp[0]), float(tcp[1]), float(tcp[2]))
+        )
         self.feedback_message = f"closed to {snap.gripper_width * 100:.1f} cm at {self.params.force_n:.0f} N"
 
 
@@ -437,105 +563,151 @@ class CloseHaptic(_GraspBehaviour):
         rule = StateRule(params.touch_n, params.hold_force_n[0], params.excessive_force_n, params.slip_rows)
         near = grasp.width_across + 0.012
         recentres = 0
+        last_side = 0.0
+        touch = TouchDetector(rest, params.touch_n)
         lowest = grasp.table_z + TIPS_BELOW_TCP + params.tip_clearance_m
         searched = False
+        lowered = False
+        laterals = 0
+        target = as_estimate(self.bb.target)
         while True:
-            yield
-            snap = self.snap
-            forces = finger_forces(snap.taxels, rest)
-            touching = forces > params.touch_n
-            if touching.all():
-                z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
-                top = _top_from_rows(snap.taxels, rest, z)
-                if searched and top is not None and top - params.depth_below_top_m < z - 0.008:
-                    # Found by lowering: the top sits low on the pads. Open a little, go down to
-                    # the grasp depth below the top the taxels felt, and close again there.
-                    searched = False
-                    self.robot.set_gripper(snap.gripper_width + 0.01, GRIP_FORCE_FLOOR, 0.1)
-                    yield from self.wait(0.2)
-                    down = np.array([0.0, 0.0, max(top - params.depth_below_top_m, lowest) - z])
-                    guard = _touch_guard(
-                        finger_forces(self.snap.taxels) + 5.0, params.touch_n, self.snap.wrench[:3]
-                    )
-                    yield from self.move_line(model, down, 0.02, guard, snap.gripper_width + 0.012, "lower")
-                    self.log.note(self.snap.time, "top felt on the pads", top_z=round(top, 3))
-                    continue
-                break
-            width = snap.gripper_width
-            shift = min(width / 2 - grasp.width_across / 2, width / 2 - 0.004)
-            if touching.any() and recentres < params.max_recentre and shift > params.recentre_min_m:
-                # One finger first, far from where both would touch: hold the width and move the
-                # tool towards that finger, which lifts it off the object instead of pushing.
-                recentres += 1
-                self.robot.set_gripper(width + 0.001, GRIP_FORCE_FLOOR, 0.1)
-                side = 1.0 if touching[0] else -1.0
-                other = 1 if touching[0] else 0
-                guard = _one_finger_guard(rest, other, params.touch_n)
-                self.log.note(
-                    snap.time,
-                    "re-centre",
-                    shift_m=round(side * shift, 4),
-                    width_m=round(width, 4),
-                    forces_n=[round(float(f), 2) for f in forces],
-                )
-                yield from self.move_line(
-                    model, side * shift * grasp.closing_axis, 0.03, guard, width + 0.002, "re-centre"
-                )
-                continue
-            if width < 0.004:
-                target = as_estimate(self.bb.target)
-                yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
-                z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
-                if not target.height_known and z - HEIGHT_STEP_M >= lowest:
-                    # The top was never felt: the object may be shorter. A step shorter than the
-                    # pads keeps the gripper body above any top the pads have not met.
-                    rest = yield from self.rest_forces()
-                    wrist_rest = self.snap.wrench[:3].copy()
-                    down = np.array([0.0, 0.0, -HEIGHT_STEP_M])
-                    guard = _touch_guard(rest, params.touch_n, wrist_rest)
-                    motion = yield from self.move_line(model, down, 0.05, guard, grasp.opening, "lower")
-                    if motion.reason.startswith("wrist"):
-                        raise StepFailedError(
-                            f"touched while lowering to look for the object: {motion.reason}"
+            while True:
+                yield
+                snap = self.snap
+                if touch.rest is not rest:
+                    touch = TouchDetector(rest, params.touch_n)
+                touching = touch.update(snap.taxels)
+                forces = touch.forces
+                if touching.all():
+                    z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
+                    top = _top_from_rows(snap.taxels, rest, z)
+                    unsure = searched or (not target.height_known and not lowered)
+                    if unsure and top is not None and top - params.depth_below_top_m < z - 0.008:
+                        # Found by lowering, or closed at a height guessed from the size class: the
+                        # top sits low on the pads. Open a little, go down to the grasp depth below
+                        # the top the taxels felt, and close again there.
+                        searched = False
+                        lowered = True
+                        self.robot.set_gripper(snap.gripper_width + 0.01, GRIP_FORCE_FLOOR, 0.1)
+                        yield from self.wait(0.2)
+                        down = np.array([0.0, 0.0, max(top - params.depth_below_top_m, lowest) - z])
+                        guard = _touch_guard(
+                            finger_forces(self.snap.taxels) + 5.0, params.touch_n, self.snap.wrench[:3]
                         )
-                    # A pad that touched on the way down found the object's side: close from here.
-                    self.log.note(self.snap.time, "height search", tcp_z=round(z - HEIGHT_STEP_M, 3))
-                    searched = True
-                    recentres = 0
+                        yield from self.move_line(
+                            model, down, 0.02, guard, snap.gripper_width + 0.012, "lower"
+                        )
+                        self.log.note(self.snap.time, "top felt on the pads", top_z=round(float(top), 3))
+                        continue
+                    break
+                width = snap.gripper_width
+                shift = min(width / 2 - grasp.width_across / 2, width / 2 - 0.004)
+                side = 1.0 if touching[0] else -1.0
+                may_recentre = recentres < params.max_recentre and shift > params.recentre_min_m
+                if touching.any() and may_recentre and side != -last_side:
+                    # One finger first, far from where both would touch: hold the width and move the
+                    # tool towards that finger, which lifts it off the object instead of pushing.
+                    # Never back the other way: a re-centre that the other finger stopped has put
+                    # the object between the fingers (a wider object than estimated, a box met
+                    # across a corner), and moving back only takes it round again.
+                    recentres += 1
+                    last_side = side
+                    self.robot.set_gripper(width + 0.001, GRIP_FORCE_FLOOR, 0.1)
+                    other = 1 if touching[0] else 0
+                    guard = _one_finger_guard(rest, other, params.touch_n)
+                    self.log.note(
+                        snap.time,
+                        "re-centre",
+                        shift_m=round(side * shift, 4),
+                        width_m=round(width, 4),
+                        forces_n=[round(float(f), 2) for f in forces],
+                    )
+                    yield from self.move_line(
+                        model, side * shift * grasp.closing_axis, 0.03, guard, width + 0.002, "re-centre"
+                    )
                     continue
-                self.bb.target = target.searched_across(grasp.closing_yaw)
-                raise StepFailedError("closed on nothing")
-            # The fingers are position-controlled and stiff: the force at a touch grows with how far
-            # the command leads the fingers, so near the object it leads by half a millimetre only.
-            # Slowly only where the object is expected to be met; through the rest, quickly.
-            expected = grasp.width_across - 0.012 < width < near
-            lead = params.close_lead_m if expected else 8 * params.close_lead_m
-            self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
-        regulator = GripRegulator(
-            self.snap.gripper_width + 0.0002,
-            rest,
-            rule,
-            params.hold_force_n,
-            params.width_step_m,
-            params.settle_periods,
-        )
-        start = self.robot.time
-        while not regulator.settled:
-            yield
-            state, w = regulator.update(self.snap)
-            self.robot.set_gripper(w, GRIP_FORCE_FLOOR, 0.1)
-            if self.robot.time - start > 3.0:
-                raise StepFailedError(
-                    f"grip did not settle: {state.value}, forces {np.round(regulator.forces, 1)} N"
-                )
+                if width < max(0.004, 0.5 * grasp.width_across):
+                    # Closed past half the width it expects with no touch: nothing is between them.
+                    yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
+                    z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
+                    if not target.height_known and z - HEIGHT_STEP_M >= lowest:
+                        # The top was never felt: the object may be shorter. A step shorter than the
+                        # pads keeps the gripper body above any top the pads have not met.
+                        rest = yield from self.rest_forces()
+                        wrist_rest = self.snap.wrench[:3].copy()
+                        down = np.array([0.0, 0.0, -HEIGHT_STEP_M])
+                        guard = _touch_guard(rest, params.touch_n, wrist_rest)
+                        motion = yield from self.move_line(model, down, 0.05, guard, grasp.opening, "lower")
+                        if motion.reason.startswith("wrist"):
+                            raise StepFailedError(
+                                f"touched while lowering to look for the object: {motion.reason}"
+                            )
+                        # A pad that touched on the way down found the object's side: close from here.
+                        self.log.note(self.snap.time, "height search", tcp_z=round(z - HEIGHT_STEP_M, 3))
+                        searched = True
+                        recentres = 0
+                        last_side = 0.0
+                        continue
+                    self.bb.target = target.searched_across(grasp.closing_yaw)
+                    raise StepFailedError("closed on nothing")
+                # The fingers are position-controlled and stiff: the force at a touch grows with how far
+                # the command leads the fingers, so near the object it leads by half a millimetre only.
+                # Slowly only where the object is expected to be met; through the rest, quickly.
+                expected = grasp.width_across - 0.012 < width < near
+                lead = params.close_lead_m if expected else 8 * params.close_lead_m
+                self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
+            regulator = GripRegulator(
+                self.snap.gripper_width + 0.0002,
+                rest,
+                rule,
+                params.hold_force_n,
+                params.width_step_m,
+                params.settle_periods,
+            )
+            start = self.robot.time
+            while not regulator.settled:
+                yield
+                state, w = regulator.update(self.snap)
+                self.robot.set_gripper(w, GRIP_FORCE_FLOOR, 0.1)
+                if self.robot.time - start > 3.0:
+                    raise StepFailedError(
+                        f"grip did not settle: {state.value}, forces {np.round(regulator.forces, 1)} N"
+                    )
+            offset = lateral_offset(self.snap.taxels, self.rest_grid, rm.FINGERTIP_PAD_SIZE[0])
+            # Only a round object presses where its axis is; a box's face meets the pads in a
+            # patch whose force the contact solver shares out among its corners at random.
+            if not target.round or offset is None or abs(offset) < LATERAL_TOLERANCE_M:
+                break
+            if laterals >= MAX_LATERAL:
+                break
+            # The grip presses near the pads' edge: the object stands off the fingers' centre line
+            # (across the closing direction, where no re-centre while closing can see it), and a
+            # grip on an edge slips on lifting. Open, move the tool over its axis, close again.
+            laterals += 1
+            edge = abs(offset) > 0.35 * rm.FINGERTIP_PAD_SIZE[0]
+            step = offset + math.copysign(LATERAL_EDGE_EXTRA_M, offset) if edge else offset
+            across = grasp.grasp[:3, 0]
+            self.log.note(
+                self.snap.time, "lateral re-centre", offset_m=round(offset, 4), step_m=round(step, 4)
+            )
+            self.robot.set_gripper(self.snap.gripper_width + 0.012, GRIP_FORCE_FLOOR, 0.1)
+            yield from self.wait(0.25)
+            yield from self.move_line(
+                model, step * across, 0.03, None, self.snap.gripper_width + 0.004, "across"
+            )
+            rest = yield from self.rest_forces()
+            touch = TouchDetector(rest, params.touch_n)
+            recentres, last_side = 0, 0.0
         snap = self.snap
         z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
         if abs(z - grasp.grasp_z) > 1e-3:
             self.bb.plan = replace(grasp, grasp_z=z)
+        tcp = tool_pose(self.robot.commanded_q, model.base_pose)[:3, 3]
         self.bb.grip = Grip(
             regulator.width,
             rest,
             haptic=True,
+            grasp_tcp=(float(tcp[0]), float(tcp[1]), float(tcp[2])),
             settled_force_n=float(np.min(regulator.forces)),
             centroid=contact_centroid(snap.taxels),
             state=regulator.state.value,
@@ -564,9 +736,12 @@ def _top_from_rows(taxels: np.ndarray, rest: np.ndarray, tcp_z: float) -> float 
 
 
 def _one_finger_guard(rest: np.ndarray, finger: int, touch_n: float):
+    touch = TouchDetector(rest, touch_n)
+
     def guard(snap: Snapshot) -> str | None:
-        f = float(finger_forces(snap.taxels, rest)[finger])
-        return f"the other finger touched ({f:.1f} N)" if f > touch_n else None
+        if touch.update(snap.taxels)[finger]:
+            return f"the other finger touched ({touch.forces[finger]:.1f} N)"
+        return None
 
     return guard
 
@@ -588,6 +763,7 @@ class LiftAndCheck(_GraspBehaviour):
         up = np.array([0.0, 0.0, params.lift_check_m])
         if not grip.haptic:
             yield from self.move_line(model, up, 0.1, None, self.snap.gripper_width + 0.01, "lift")
+            grip.lifted_m = params.lift_check_m
             return
         before = []
         for _ in range(10):
@@ -595,7 +771,7 @@ class LiftAndCheck(_GraspBehaviour):
             before.append(self.snap.wrench[:3].copy())
         c0 = contact_centroid(self.snap.taxels)
         yield from self.move_line(model, up, 0.06, None, self.snap.gripper_width + 0.01, "lift")
-        lifted = params.lift_check_m
+        lifted = grip.lifted_m = params.lift_check_m
         regulator = grip.regulator
         assert regulator is not None
         for attempt in range(params.max_regrip + 1):
@@ -647,12 +823,16 @@ class LiftAndCheck(_GraspBehaviour):
             step = np.array([0.0, 0.0, REGRIP_LIFT_M])
             yield from self.move_line(model, step, 0.06, None, self.snap.gripper_width + 0.01, "lift")
             lifted += REGRIP_LIFT_M
+            grip.lifted_m = lifted
         yield from self._set_down(model, grasp, lifted)
         raise StepFailedError("slipping after re-gripping: set down")
 
     def _set_down(self, model, grasp: GraspPlan, lifted: float) -> Steps:
         down = np.array([0.0, 0.0, -lifted + 0.003])
         yield from self.move_line(model, down, 0.04, None, self.snap.gripper_width + 0.01, "set down")
+        grip: Grip = self.bb.grip
+        grip.holding = False  # the force loop must not close the fingers again once open
+        grip.lifted_m = 0.0
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         up = np.array([0.0, 0.0, self.params.pregrasp_clearance_m])
         yield from self.move_line(model, up, 0.1, None, grasp.opening, "back off")

@@ -92,3 +92,62 @@ def test_cancelled_move_stops_the_arm(bench):
     bench.step(0.5)
     snap = bench.robot.sense()
     assert np.max(np.abs(snap.qd)) < 1e-3 and snap.q[0] < goal[0] - 0.1
+
+
+def test_a_protective_stop_lets_the_arm_retreat_but_not_press_again(bench):
+    from robots.snapshot import MotionState
+    from skills.motion.timing import time_path
+
+    centre = pad_poses(sweep_pose(0.0))[6][:3, 3]
+    bench.box((0.02, 0.02, 0.1), (centre[0], centre[1], 0.1))
+
+    def go(goal: np.ndarray, seconds: float):
+        bench.robot.execute(time_path([bench.robot.commanded_q, goal], speed_scale=0.3))
+        bench.step(seconds)
+        return bench.robot.sense().motion
+
+    pressed = go(sweep_pose(20.0), 6.0)  # unguarded, into the post
+    assert pressed.state is MotionState.PROTECTIVE_STOP and "unrequested contact force" in pressed.reason
+    retreat = go(sweep_pose(-20.0), 6.0)
+    assert retreat.state is MotionState.DONE
+    again = go(sweep_pose(20.0), 6.0)
+    assert again.state is MotionState.PROTECTIVE_STOP
+
+
+def test_a_guarded_move_may_leave_a_touch_but_stops_pressing_harder(bench):
+    _calibrated(bench)
+    centre = pad_poses(sweep_pose(0.0))[6][:3, 3]
+    bench.box((0.02, 0.02, 0.1), (centre[0], centre[1], 0.1))
+
+    def move(name: str, goal: np.ndarray) -> tuple[list, object]:
+        node = MoveJoints(name, goal=goal, guard=GuardSpec(), speed_scale=0.04, touch_is_success=True)
+        statuses = _run(bench, node, 20.0)
+        return statuses, py_trees.blackboard.Blackboard.get("/motion/outcome")
+
+    _, hit = move("Sweep", sweep_pose(20.0))
+    assert hit.touched
+    bench.step(0.5)  # resting against the post: the pad reads it pressed as the next move starts
+    cal = py_trees.blackboard.Blackboard.get("/skin/calibration")
+    assert len(cal.touched(bench.robot.sense().pad_pressure))
+    statuses, back = move("Back", sweep_pose(-20.0))
+    assert statuses[-1] == Status.SUCCESS and not back.touched  # the touch eased: let go
+    _, again = move("Again", sweep_pose(20.0))
+    assert again.touched and again.q[0] < sweep_pose(20.0)[0] - math.radians(5)
+
+
+def test_a_wrench_guard_started_pressing_lets_go_and_stops_on_pressing_harder(bench):
+    from dataclasses import replace
+
+    from skills.guards import make_guard
+
+    rest = bench.robot.sense()
+
+    def at(force) -> object:
+        return replace(rest, wrench=np.array([*force, 0.0, 0.0, 0.0]))
+
+    free = make_guard(GuardSpec(pads=None, wrench_force_n=5.0), None, at((0.0, 0.0, 0.0)))
+    assert free(at((0.0, 0.0, 3.0))) is None and free(at((0.0, 4.0, 4.0)))
+    pressing = make_guard(GuardSpec(pads=None, wrench_force_n=5.0), None, at((0.0, 0.0, 48.0)))
+    for easing in (30.0, 18.0, 2.0, 0.0):  # rising off a top: the force falls away
+        assert pressing(at((0.0, 0.0, easing))) is None
+    assert pressing(at((0.0, 0.0, 54.0))) is not None  # pressed harder still

@@ -72,14 +72,19 @@ class SweepParams(BaseModel):
     explained_m: float = Field(0.05, ge=0.0)  # cells this close to a felt point belong to its object
     max_tip_passes: int = Field(12, ge=0)
     # The end-effector baseline (`skills.sweep_ee`): straight guarded tool lines, the gripper alone.
-    ee_speed_m_s: float = Field(0.15, gt=0.0, le=0.5)  # the tool along a line (its wrist torque is quick)
+    ee_speed_m_s: float = Field(0.1, gt=0.0, le=0.5)  # the tool along a line: the skin sweeps' gentle speed
     ee_tip_height_m: float = Field(0.015, gt=0.0)  # the fingers' lowest point above the table (m)
-    ee_tilt_deg: float = Field(20.0, ge=0.0, le=30.0)  # fingertips ahead of the gripper body
+    ee_tilt_deg: float = Field(28.0, ge=0.0, le=45.0)  # fingertips ahead of the body (its pad's bottom)
+    # Rolled, the body hangs over the side already swept, but the wrist drops into tall objects'
+    # reach, where no sensor of this mode feels them (at 20 degrees, to 0.24 m): upright.
+    ee_roll_deg: float = Field(0.0, ge=0.0, le=40.0)
     ee_width_m: float = Field(0.035, ge=0.0)  # finger opening: narrower than the narrowest object
-    ee_push_n: float = Field(0.25, gt=0.0)  # a push this strong at the fingertips stops the line
+    ee_push_n: float = Field(0.3, gt=0.0)  # a push this strong at the fingertips stops the line
     ee_force_n: float = Field(3.0, gt=0.0)  # and any wrist force change this large
     ee_overlap_m: float = Field(0.005, ge=0.0)  # neighbouring lines' reach overlaps by this
-    ee_hop_m: float = Field(0.2, gt=0.0)  # past a touch, from the touching front to the landing (m)
+    ee_backoff_m: float = Field(0.06, ge=0.0)  # back along the line after a touch, clear of a rocking top
+    ee_object_depth_m: float = Field(0.12, gt=0.0)  # an object felt may reach this far beyond (m)
+    ee_body_clearance_m: float = Field(0.02, ge=0.0)  # the body keeps this far from felt objects
     ee_lower_speed_m_s: float = Field(0.1, gt=0.0)  # down onto ground not known free
     ee_free_lower_speed_m_s: float = Field(0.3, gt=0.0)  # down onto ground known free
     ee_move_speed_m_s: float = Field(0.5, gt=0.0)  # above everything expected

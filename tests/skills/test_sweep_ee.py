@@ -8,7 +8,7 @@ import pytest
 
 from skills.coverage import CoverageMap
 from skills.probe import _rect_distance
-from skills.sweep_ee import EndEffectorSweep, front_lead, plan_lines, swath_half
+from skills.sweep_ee import EndEffectorSweep, plan_lines, tool_footprint
 from skills.sweep_plan import SweepParams
 from tasks.episode import workcell
 from tests.explore_setup import blackboard, run_until_done, scenario, started, with_tree
@@ -72,14 +72,17 @@ def test_a_light_tall_bottle_is_felt_and_stays_up(tmp_path):
 def test_lines_leave_no_gap_an_object_could_stand_in():
     wc = workcell(scenario_stub())
     lines = plan_lines(wc, EE)
-    xs = sorted(line.start[0] for line in lines)
-    reach = swath_half(EE) + EE.object_min_half_width
+    fp = tool_footprint(EE, wc.max_object_height)
+    xs = sorted(line.start[0] + fp.centre for line in lines)  # the middle of the fingers' band
+    reach = fp.half + EE.object_min_half_width
     assert xs[0] - reach <= wc.region_x[0] and xs[-1] + reach >= wc.region_x[1]
     assert max(np.diff(xs)) <= 2 * reach
+    # The gripper body is behind the fingers' front: the fingers meet what the line finds first.
+    assert fp.body[:, 0].max() < fp.lead - 0.003
     cov = CoverageMap(wc, EE)
     for line in lines:  # every line swept freely end to end covers the whole region
-        lead = front_lead(EE) * line.direction  # the fingers' front is ahead of the TCP
-        cov.mark_band(np.array(line.start) + lead, np.array(line.end) + lead, swath_half(EE))
+        shift = fp.lead * line.direction + fp.centre * np.array(line.side)
+        cov.mark_band(np.array(line.start) + shift, np.array(line.end) + shift, fp.half)
     assert cov.covered.all()
 
 

@@ -59,6 +59,7 @@ from skills.workcell import Workcell
 
 FINGER_HANG = rm.FINGER_LENGTH - rm.FINGERTIP_PAD_SIZE[2] / 2  # TCP to the gripper body's bottom (m)
 TIP_BELOW_TCP = rm.FINGERTIP_PAD_SIZE[2] / 2  # TCP to the fingertips' lower end (m)
+BODY_ABOVE_TCP = FINGER_HANG - rm.GRIPPER_BOTTOM_PAD  # TCP up to pad 10's bottom (m)
 TAXEL_DELAY_S = 0.013  # mean wait for the next taxel sample and control period after a touch
 PAD_DELAY_S = 0.0  # a pad's 25 Hz sampling and lag, less the soft shell's give: about nothing (measured)
 TOP_DELAY_S = 0.03  # a pad lowered onto a top: its delay less what the soft shell gives
@@ -84,7 +85,7 @@ class LocalizeParams(BaseModel):
     pad_speed_m_s: float = Field(0.1, gt=0.0)  # a soft pad towards an object (the sweep's speed)
     lower_speed_m_s: float = Field(0.15, gt=0.0)  # landing the cane tip beside an object
     free_lower_speed_m_s: float = Field(0.35, gt=0.0)  # ... where the sweeps found the ground free
-    top_speed_m_s: float = Field(0.08, gt=0.0)  # a soft pad onto a top: gentle enough for a glass
+    top_speed_m_s: float = Field(0.04, gt=0.0)  # a soft pad onto a top: gentle enough for a glass
     descend_speed_m_s: float = Field(0.12, gt=0.0)  # fingertips down beside a known object
     probe_speed_m_s: float = Field(0.04, gt=0.0)  # a finger pad towards a side (slower tips light ones)
     approach_probe_speed_m_s: float = Field(0.08, gt=0.0)  # up to 2 cm short of where a side may be
@@ -99,10 +100,8 @@ class LocalizeParams(BaseModel):
     budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
     crowding_tolerance_m: float = Field(0.005, ge=0.0)  # into the 1 cm margin kept around others
     max_crowding_m: float = Field(0.05, ge=0.0)  # into a hypothesis not localized yet (its extent is a guess)
-    poke_width_m: float = Field(0.01, ge=0.0)  # the fingers nearly closed to land on a top
-    tip_top_speed_m_s: float = Field(0.05, gt=0.0)  # closed fingertips down onto a top
+    tip_top_speed_m_s: float = Field(0.05, gt=0.0)  # the gripper's soft bottom down onto a top
     landing_step_m: float = Field(0.05, gt=0.0)  # apart along the doubtful line, looking for a top
-    landing_probe_m: float = Field(0.03, gt=0.0)  # either side of the first landing
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
 
@@ -735,88 +734,72 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
     def _from_above(self, h: Hypothesis) -> Iterator[_Move | _Grip]:
         """Localize h with the gripper alone, for an object the low arm cannot reach along any line.
 
-        The closed fingertips come down slowly, guarded by the wrist's wrench, at points along
-        the line the centre is least sure of (the middle first, then out to the doubt), until
-        they land on the top: a landing straight down cannot tip or push anything (pad 10 is
-        too high on the gripper to push a light bottle's side gently, the taxels face inwards).
-        Two more landings either side along the line tell where the top's middle is; then the
-        taxel straddles as for any other. Returns the refined hypothesis, None if no landing
-        met a top, h if no point could be tried.
+        The gripper comes down slowly with its fingers wide open and closing across the line
+        the centre is least sure of, at points along that line (the middle first, then out
+        to the doubt), until pad 10 on the body's bottom lands on the top between the
+        fingers: a soft landing straight down, felt at once by the wrist, that cannot tip,
+        push or break anything (closed fingertips are rigid: they broke a glass at 290 N).
+        The body's bottom is 10 cm long along the line, so landings 5 cm apart leave no gap;
+        then the taxel straddles as for any other. Returns the refined hypothesis, None if
+        no landing met a top, h if no point could be tried.
         """
         p = self.params
         self._sync_obstacles(exclude=h.name)  # the moves come down onto it
         axis = np.array(h.axis, dtype=float)
         axis /= max(float(np.linalg.norm(axis)), 1e-9)
-        perp = np.array([-axis[1], axis[0]])
-        yaw = float(math.atan2(axis[1], axis[0]))  # the fingers close along the doubtful line
+        line_yaw = float(math.atan2(axis[1], axis[0]))
+        yaw = line_yaw + math.pi / 2  # the fingers close across the doubtful line
         guess = np.array(h.position, dtype=float)
         reach = max(h.uncertainty[0], p.landing_step_m)
-        offsets = [(0.0, 0.0)]
+        offsets = [0.0]
         for k in range(1, int(reach / p.landing_step_m + 0.5) + 1):
-            offsets += [(k * p.landing_step_m, 0.0), (-k * p.landing_step_m, 0.0)]
-        offsets += [(0.0, p.landing_step_m * 0.6), (0.0, -p.landing_step_m * 0.6)]
+            offsets += [k * p.landing_step_m, -k * p.landing_step_m]
         hit, top, tried = None, None, 0
-        for along, across in offsets:
+        for along in offsets:
             if self._over_budget():
                 break
-            point = guess + along * axis + across * perp
+            point = guess + along * axis
             if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
                 continue  # that is another object's top
             tried += 1
-            top = yield from self._tip_top(point, yaw, None, h)
+            top = yield from self._body_top(point, yaw, h)
             if top is not None:
                 hit = point
                 break
         if hit is None:
             yield from self._rise_clear()
             return None if tried else h
-        # Where along the line the top reaches: a landing either side of the first.
-        landed = [0.0]
-        for side in (1.0, -1.0):
-            if self._over_budget():
-                break
-            again = yield from self._tip_top(hit + side * p.landing_probe_m * axis, yaw, top, h)
-            if again is not None:
-                landed.append(side * p.landing_probe_m)
-        centre = hit + float(np.mean(landed)) * axis
-        return (yield from self._fingers(h, centre, [], top, yaw))
+        return (yield from self._fingers(h, hit, [], top, line_yaw))
 
-    def _tip_top(
-        self, point: np.ndarray, yaw: float, known_top: float | None, h: Hypothesis
-    ) -> Iterator[_Move | _Grip]:
-        """The closed fingertips lowered onto a top at point; the top's z, or None.
+    def _body_top(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Move | _Grip]:
+        """The open gripper lowered at point until pad 10's bottom meets a top; its z, or None.
 
-        Nothing soft reaches down there (pad 10's shell ends above the bare gripper body) and
-        the fingertips' flat ends carry no taxels: the wrist's wrench stops the descent at the
-        first touch, a stiff contact that stops the arm where it met the top. Quickly down to
-        the highest top there can be (or just above a top known), then slowly to the lowest.
+        Quickly down to the highest top there can be, then slowly to the lowest; the wrist's
+        wrench (pad 10 hangs on the gripper, beyond the sensor) stops it at the first touch.
         """
         p = self.params
         z0 = self.workcell.table_height
-        if self._robot is not None and self._robot.sense().gripper_width > p.poke_width_m + 0.005:
-            yield _Grip("close", p.poke_width_m)
+        yield _Grip("open", p.open_width_m)
         if not (yield from self._move_above(point, yaw)):
             return None
-        if known_top is None:
-            highest = z0 + self.workcell.max_object_height + 0.01
-            least = h.min_height if h.min_height is not None else 0.0
-            lowest = z0 + max(least, p.min_top_m) - 0.01
-        else:
-            highest, lowest = known_top + 0.015, known_top - 0.02
+        highest = z0 + self.workcell.max_object_height + 0.01
+        least = h.min_height if h.min_height is not None else 0.0
+        lowest = z0 + max(least, p.min_top_m) - 0.01
         guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
-        yield from self._line_to(np.array([*point, highest + TIP_BELOW_TCP]), p.rise_speed_m_s, "down", guard)
+        above = np.array([*point, highest - BODY_ABOVE_TCP])
+        yield from self._line_to(above, p.rise_speed_m_s, "down", guard)
         result = self._result
         assert result is not None
         if not result.touched:
             yield from self._line_to(
-                np.array([*point, lowest + TIP_BELOW_TCP]), p.tip_top_speed_m_s, "top", guard
+                np.array([*point, lowest - BODY_ABOVE_TCP]), p.tip_top_speed_m_s, "top", guard
             )
             result = self._result
             assert result is not None
         top = None
-        if result.touched and result.reason.startswith("wrench"):
-            top = float(self._tcp(result.snap)[2, 3] - TIP_BELOW_TCP)
-            # Off the top first, the wrench still loaded by it: a wrench guard would stop at once.
+        if result.touched and (result.reason.startswith("wrench") or result.reason.startswith("pad 10")):
+            top = float(self._tcp(result.snap)[2, 3] + BODY_ABOVE_TCP)
+            # Off the top first: a guard started while pressing lets the rise go.
             up = self._tcp(result.snap)[:3, 3] + np.array([0.0, 0.0, 0.02])
             yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)
         self.feedback_message = f"top: {result.reason or 'nothing'}"

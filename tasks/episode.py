@@ -52,13 +52,40 @@ class Episode:
         """One control period: guards, one tick, the physics up to the next period."""
         self.robot.control_update()
         self.judge.control_update(self.robot.time)
-        self.tree.tick()
+        tick_tree(self.tree)
         for _ in range(self.steps_per_control):
             self.robot.pre_step()
             self.client.stepSimulation()
             self.robot.post_step()
             self.judge.post_step(self.robot.time)
         return self.tree.root.status
+
+
+def tick_tree(tree: py_trees.trees.BehaviourTree) -> None:
+    """`BehaviourTree.tick`, without its pass over every node when no visitor wants one.
+
+    py_trees walks the whole tree after each tick for "full" visitors; an episode's
+    observer visits only the ticked nodes, and the walk cost more than the nodes it visits
+    (a clear_table tree has about 100 of them, 60 times a simulated second).
+    """
+    for handler in tree.pre_tick_handlers:
+        handler(tree)
+    for visitor in tree.visitors:
+        visitor.initialise()
+    partial = [v for v in tree.visitors if not v.full]
+    for node in tree.root.tick():
+        for visitor in partial:
+            node.visit(visitor)
+    full = [v for v in tree.visitors if v.full]
+    if full:
+        for node in tree.root.iterate():
+            for visitor in full:
+                node.visit(visitor)
+    for visitor in tree.visitors:
+        visitor.finalise()
+    for handler in tree.post_tick_handlers:
+        handler(tree)
+    tree.count += 1
 
 
 def robot_config(scenario: Scenario) -> RobotConfig:

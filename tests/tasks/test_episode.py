@@ -76,3 +76,38 @@ def test_a_crash_or_nan_ends_the_episode_with_its_reason(tmp_path, error, reason
         del registry.TASKS["explode"]
     assert record["outcome"] == "error" and record["reason"].startswith(reason)
     assert record["objects"][0]["name"] == "can"  # the judge still reported
+
+
+def test_tick_tree_ticks_and_visits_like_py_trees() -> None:
+    from tasks.episode import tick_tree
+
+    class Seen(py_trees.visitors.VisitorBase):
+        def __init__(self, full: bool) -> None:
+            super().__init__(full=full)
+            self.names: list[str] = []
+
+        def run(self, behaviour) -> None:
+            self.names.append(f"{behaviour.name}:{behaviour.status.value}")
+
+    def tree() -> tuple[py_trees.trees.BehaviourTree, Seen, Seen]:
+        queue = [py_trees.common.Status.RUNNING, py_trees.common.Status.SUCCESS]
+        root = py_trees.composites.Sequence(
+            "Root",
+            memory=True,
+            children=[
+                py_trees.behaviours.StatusQueue("A", queue=list(queue), eventually=None),
+                py_trees.behaviours.StatusQueue("B", queue=list(queue), eventually=None),
+            ],
+        )
+        t = py_trees.trees.BehaviourTree(root)
+        partial, full = Seen(full=False), Seen(full=True)
+        t.visitors += [partial, full]
+        return t, partial, full
+
+    ours, theirs = tree(), tree()
+    for _ in range(5):
+        tick_tree(ours[0])
+        theirs[0].tick()
+        assert ours[0].root.status == theirs[0].root.status
+    assert ours[1].names == theirs[1].names and ours[2].names == theirs[2].names
+    assert ours[0].count == theirs[0].count == 5

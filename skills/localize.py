@@ -100,7 +100,7 @@ class LocalizeParams(BaseModel):
     budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
     crowding_tolerance_m: float = Field(0.005, ge=0.0)  # into the 1 cm margin kept around others
     max_crowding_m: float = Field(0.05, ge=0.0)  # into a hypothesis not localized yet (its extent is a guess)
-    tip_top_speed_m_s: float = Field(0.05, gt=0.0)  # the gripper's soft bottom down onto a top
+    tip_top_speed_m_s: float = Field(0.03, gt=0.0)  # the gripper's soft bottom down onto a top
     landing_step_m: float = Field(0.05, gt=0.0)  # apart along the doubtful line, looking for a top
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
@@ -762,9 +762,16 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
                 continue  # that is another object's top
             tried += 1
-            top = yield from self._body_top(point, yaw, h)
-            if top is not None:
-                hit = point
+            landed = yield from self._body_top(point, yaw, h)
+            # Pressed near the bottom's edge: the top reaches out beyond it; land again over
+            # where it pressed, until the top presses near the middle (its centre).
+            for _ in range(2):
+                if landed is None or np.linalg.norm(landed[1] - point) < 0.02 or self._over_budget():
+                    break
+                point = landed[1]
+                landed = (yield from self._body_top(point, yaw, h)) or landed
+            if landed is not None:
+                top, hit = landed
                 break
         if hit is None:
             yield from self._rise_clear()
@@ -772,10 +779,12 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         return (yield from self._fingers(h, hit, [], top, line_yaw))
 
     def _body_top(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Move | _Grip]:
-        """The open gripper lowered at point until pad 10's bottom meets a top; its z, or None.
+        """The open gripper lowered at point until pad 10's bottom meets a top: (top z, its centre).
 
         Quickly down to the highest top there can be, then slowly to the lowest; the wrist's
-        wrench (pad 10 hangs on the gripper, beyond the sensor) stops it at the first touch.
+        wrench (pad 10 hangs on the gripper, beyond the sensor) stops it at the first touch,
+        and its torque says where under the flat bottom the top pressed: the top's centre,
+        to a few mm, so the fingers then come down clear of its rim. None: no top there.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -796,14 +805,32 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             )
             result = self._result
             assert result is not None
-        top = None
+        landed = None
         if result.touched and (result.reason.startswith("wrench") or result.reason.startswith("pad 10")):
             top = float(self._tcp(result.snap)[2, 3] + BODY_ABOVE_TCP)
+            landed = (top, self._pressed_at(result.snap, point))
             # Off the top first: a guard started while pressing lets the rise go.
             up = self._tcp(result.snap)[:3, 3] + np.array([0.0, 0.0, 0.02])
             yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)
         self.feedback_message = f"top: {result.reason or 'nothing'}"
-        return top
+        return landed
+
+    def _pressed_at(self, snap: Snapshot, fallback: np.ndarray) -> np.ndarray:
+        """Where a top pushing up on the tool pressed, from the wrist's torque (x, y; world).
+
+        The sensor's z points down the tool: a top pushing up is F = (0, 0, -f) at r, so the
+        torque r x F is (-f r_y, f r_x, 0). Off the gripper's bottom: the fallback.
+        """
+        force, torque = snap.wrench[:3], snap.wrench[3:]
+        f = -float(force[2])
+        if f < 2.0:
+            return fallback
+        local = np.array([torque[1] / f, -torque[0] / f])
+        half = np.array(rm.GRIPPER_BODY_SIZE[:2]) / 2 + rm.PAD_THICKNESS + 0.02  # a rim at the edge
+        if np.any(np.abs(local) > half):
+            return fallback
+        tcp = self._tcp(snap)
+        return tcp[:2, 3] + tcp[:2, :2] @ local
 
     # -- gripper probes --------------------------------------------------------------------------
     def _slide(

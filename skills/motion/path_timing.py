@@ -21,35 +21,23 @@ from scipy.interpolate import CubicSpline
 
 from robots.kinematics import fk
 from robots.model import MAX_ACCELERATION, MAX_VELOCITY, TOOL_OFFSET
+from skills.motion.timing import TimedPath
 
 MIN_RAMP_S = 0.08  # the shortest speed-up or slow-down (s)
 CURVATURE_SHARE = 0.5  # of each joint's acceleration limit left for the path's bends
 
 
-class PathTrajectory:
+class PathTrajectory(TimedPath):
     """A joint path followed along its arc length: ``sample(t)`` -> (q, qd), like `JointTrajectory`."""
 
-    __slots__ = ("_length", "_ramp", "_speed", "_spline", "_waypoints", "duration")
+    __slots__ = ("_length", "_ramp", "_speed", "_spline", "duration")
 
     def __init__(self, waypoints: np.ndarray, spline: CubicSpline | None, speed: float, ramp: float) -> None:
-        self._waypoints = waypoints
-        self._waypoints.setflags(write=False)
+        super().__init__(waypoints)
         self._spline = spline
         self._length = float(spline.x[-1]) if spline is not None else 0.0
         self._speed, self._ramp = speed, ramp
         self.duration = self._length / speed + ramp if spline is not None and speed > 0 else 0.0
-
-    @property
-    def waypoints(self) -> np.ndarray:
-        return self._waypoints
-
-    @property
-    def start(self) -> np.ndarray:
-        return self._waypoints[0]
-
-    @property
-    def end(self) -> np.ndarray:
-        return self._waypoints[-1]
 
     def _progress(self, t: float) -> tuple[float, float]:
         """Arc length and its rate at time t: raised-cosine ramps around a cruise."""

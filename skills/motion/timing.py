@@ -41,28 +41,14 @@ _OVERSHOOT_ROUNDS = 6  # halvings of the via velocities before stopping at a way
 _BLOCKED_RATIO = 1.1
 
 
-class JointTrajectory:
-    """A timed joint trajectory: chained Ruckig segments through the waypoints.
+class TimedPath:
+    """What every timed joint path has: its waypoints, read-only, and where it starts and ends."""
 
-    Immutable: the waypoints are a read-only array and nothing changes after timing.
-    """
+    __slots__ = ("_waypoints",)
 
-    __slots__ = ("_durations", "_segments", "_starts", "_waypoints")
-
-    def __init__(self, waypoints: np.ndarray, segments: Sequence[Trajectory]) -> None:
+    def __init__(self, waypoints: np.ndarray) -> None:
         self._waypoints = waypoints
         self._waypoints.setflags(write=False)
-        self._segments = tuple(segments)
-        self._durations = tuple(float(s.duration) for s in self._segments)
-        starts = [0.0]
-        for d in self._durations:
-            starts.append(starts[-1] + d)
-        self._starts = tuple(starts)
-
-    @property
-    def duration(self) -> float:
-        """Total duration (s)."""
-        return self._starts[-1]
 
     @property
     def waypoints(self) -> np.ndarray:
@@ -78,6 +64,29 @@ class JointTrajectory:
     def end(self) -> np.ndarray:
         """Joint positions at t = duration (rad)."""
         return self._waypoints[-1]
+
+
+class JointTrajectory(TimedPath):
+    """A timed joint trajectory: chained Ruckig segments through the waypoints.
+
+    Immutable: the waypoints are a read-only array and nothing changes after timing.
+    """
+
+    __slots__ = ("_durations", "_segments", "_starts")
+
+    def __init__(self, waypoints: np.ndarray, segments: Sequence[Trajectory]) -> None:
+        super().__init__(waypoints)
+        self._segments = tuple(segments)
+        self._durations = tuple(float(s.duration) for s in self._segments)
+        starts = [0.0]
+        for d in self._durations:
+            starts.append(starts[-1] + d)
+        self._starts = tuple(starts)
+
+    @property
+    def duration(self) -> float:
+        """Total duration (s)."""
+        return self._starts[-1]
 
     @property
     def waypoint_times(self) -> tuple[float, ...]:

@@ -12,6 +12,8 @@ per-object results (which objects are cleared); writes the refined target.
 
 from __future__ import annotations
 
+import math
+
 import py_trees
 from py_trees.common import Access, Status
 
@@ -22,6 +24,7 @@ from skills.workcell import Workcell
 
 GONE = "nothing there any more"
 RETRY_UNCERTAINTY_M = (0.04, 0.04)  # how far a failed grasp may have moved it (two sigma)
+MAX_DRIFT_M = 0.15  # an estimate further than this from where the object was found is not believed
 
 
 class _Keys(py_trees.behaviour.Behaviour):
@@ -46,15 +49,20 @@ class PrepareRelocalize(_Keys):
         cleared = {r["hypothesis"] for r in results or [] if r["cleared"]}
         hypotheses = self.bb.get("hypotheses") if self.bb.exists("hypotheses") else []
         others = [h for h in hypotheses or [] if h.name != target.name and h.name not in cleared]
+        position = target.center_xy
+        first = next((h for h in hypotheses or [] if h.name == target.name), None)
+        if first is not None and math.dist(position, first.position) > MAX_DRIFT_M:
+            # A failed grasp moves an object a few cm, not across the table: where it was found.
+            position = first.position
         guess = Hypothesis(
             name=target.name,
-            position=target.center_xy,
+            position=position,
             size=target.size_xy,
             yaw=target.yaw,
             uncertainty=RETRY_UNCERTAINTY_M,
         )
         self.bb.probe = [guess, *others]
-        self.feedback_message = f"{target.name} near ({target.center_xy[0]:.3f}, {target.center_xy[1]:.3f})"
+        self.feedback_message = f"{target.name} near ({position[0]:.3f}, {position[1]:.3f})"
         return Status.SUCCESS
 
 

@@ -75,3 +75,25 @@ def test_a_target_no_longer_there_is_given_up(tmp_path):
     adopt = next(b for b in root.iterate() if b.name == "Where It Stands")
     assert adopt.status == Status.FAILURE and adopt.feedback_message == GONE
     assert math.dist(target.center_xy, centre) > 0.2  # the stale estimate is left as it was
+
+
+def test_an_estimate_far_from_where_the_object_was_found_is_not_believed():
+    from skills.hypothesis import Hypothesis
+    from skills.relocalize import PrepareRelocalize
+
+    found = Hypothesis("h0", (0.7, 0.1), (0.07, 0.07), 0.0, localized=True)
+    other = Hypothesis("h1", (0.6, -0.2), (0.06, 0.06), 0.0, localized=True)
+    writer = py_trees.blackboard.Client(name="setup")
+    for key, value in (
+        (KEYS["target_key"], ObjectEstimate("h0", (71.7, 0.3), (0.07, 0.07), 0.0, 0.2)),
+        (KEYS["hypotheses_key"], [found, other]),
+        (KEYS["results_key"], [{"hypothesis": "h1", "cleared": True}]),
+    ):
+        writer.register_key(key, py_trees.common.Access.WRITE)
+        writer.set(key, value)
+    node = PrepareRelocalize("Target To Probe", KEYS)
+    node.tick_once()
+    probe = py_trees.blackboard.Blackboard.storage[KEYS["relocalize_key"]]
+    assert node.status == Status.SUCCESS
+    assert [h.name for h in probe] == ["h0"]  # h1 is in the bin already
+    assert probe[0].position == (0.7, 0.1) and not probe[0].localized

@@ -6,15 +6,24 @@ Two variants that trials compare (seed 002):
   succeeds or fails on the localization alone; an estimate off by a few cm makes
   the first finger to touch push the object (and tall light ones topple), and the
   RG6's least force (25 N) breaks a fragile glass.
-- *haptic*: the finger taxels drive it. The descent is guarded (a finger pad
-  touching stops it and re-centres; a finger landing on the object's top stops it
-  by the wrist force and shifts the tool towards that finger); the fingers close
-  by a slowly ramped width so a touch never turns into a push; when one finger
-  touches first the tool moves towards it (away from pushing) and closing goes
+- *haptic*: the finger taxels drive it. A touch is two taxel frames above the
+  threshold (one noisy frame is not). The descent is quick where nothing can be
+  met and slow where the fingertips cross the felt top; whatever stops it, the arm
+  comes off the contact at once, then: a pad's inner face touching means the
+  object stands off-centre towards that finger (shift by the gap); a fingertip
+  landing on the top (the pad's end, or the wrist alone for the finger's outer
+  part) means it stands under that finger (shift by half the opening, open wider,
+  and across by where the rim pressed the pad's columns). The fingers close by a
+  slowly ramped width so a touch never turns into a push; when one finger touches
+  first the tool moves towards it (never back the other way), and closing goes
   on; once both touch, the width is regulated until the grasp state reads *safe*
-  ten periods in a row (`skills.grasp_state`); a short lift then checks the weight
-  on the wrist and that the contact centroid does not drift, re-grips harder when
-  it slips, and sets the object down and fails otherwise.
+  ten periods in a row (`skills.grasp_state`); a grip pressing the pads off their
+  centre line is re-made over the object's axis, a top guessed from the size class
+  is corrected by the highest pressed row. A short lift then checks the weight on
+  the wrist and that the contact centroid does not drift, re-grips harder when it
+  slips, and sets the object down and fails otherwise. A retry lets go of the last
+  grip first (set down, fingers open), and a top met above the object while
+  lowering to the pre-grasp moves the estimate there for the next attempt.
 
 Blackboard (keys are constructor arguments): the target `ObjectEstimate`, the
 other hypotheses, the `GraspPlan`, the `Grip` (what the closing left for the
@@ -149,6 +158,7 @@ class _GraspBehaviour(RobotProcedure):
         self.bb.register_key("plan", Access.WRITE, remap_to=plan_key)
         self.bb.register_key("grip", Access.WRITE, remap_to=grip_key)
         self.bb.register_key("log", Access.WRITE, remap_to=log_key)
+        self.rest_grid = np.zeros((2, 1, 1))  # the pads at rest, set by rest_forces()
 
     def servo(self) -> None:
         """While a haptic grip is held, keep its force in the safe band (every control period)."""

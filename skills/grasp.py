@@ -330,14 +330,21 @@ class ApproachPregrasp(_GraspBehaviour):
         if grip.grasp_tcp is not None and grip.lifted_m > 0.0:
             here = self.tcp()
             drop = here[2] - grip.grasp_tcp[2]
-            near = math.dist(here[:2], grip.grasp_tcp[:2]) < 0.01
-            if near and 0.0 < drop < grip.lifted_m + 0.01:
+            near = math.dist(here[:2], grip.grasp_tcp[:2]) < 0.015
+            if near and drop > 0.0:
+                # Still above where it stood (a lift check, or a carry that could not start):
+                # back down briskly to just above the lift height, then gently onto the table.
                 model = self.local_model(exclude=as_estimate(self.bb.target).name)
+                width = self.snap.gripper_width + 0.01
+                brisk = drop - grip.lifted_m - 0.01
+                if brisk > 0.005:
+                    yield from self.move_line(
+                        model, np.array([0.0, 0.0, -brisk]), 0.15, None, width, "set down"
+                    )
+                    drop = float(self.tcp()[2] - grip.grasp_tcp[2])
                 wrist_rest = self.snap.wrench[:3].copy()
                 down = np.array([0.0, 0.0, -(drop - 0.003)])
-                yield from self.move_line(
-                    model, down, 0.04, _wrist_guard(wrist_rest), self.snap.gripper_width + 0.01, "set down"
-                )
+                yield from self.move_line(model, down, 0.04, _wrist_guard(wrist_rest), width, "set down")
                 self.log.note(self.snap.time, "set down what the last grip held")
         yield from self.gripper(self.snap.gripper_width + 0.02, GRIP_FORCE_FLOOR, 0.16)
         grip.lifted_m = 0.0

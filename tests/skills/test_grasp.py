@@ -17,11 +17,13 @@ from py_trees.common import Access, Status
 
 from skills.calibrate import CalibrateSkin
 from skills.grasp import grasp_sequence
+from skills.grasp_motion import RobotProcedure, StepFailedError
 from skills.grasp_plan import (
     GraspParams,
     GraspPlanError,
     ObjectEstimate,
     closing_candidates,
+    collision_model,
     grasp_height,
     plan_grasp,
 )
@@ -312,3 +314,38 @@ def test_a_landing_at_the_pads_edge_also_moves_the_tool_across(tmp_path: Path) -
     assert landing and landing[0]["across_m"] > 0.005, out.events
     assert not any(e["event"] == "lateral re-centre" for e in out.events), out.events
     assert not out.verdict["objects"][0]["toppled"]
+
+
+def test_a_retry_after_a_carry_that_lifted_and_failed_sets_the_object_down(tmp_path: Path) -> None:
+    """The carry lifted the bottle 10 cm more and could not go on: the retry brings it back
+    down onto the table before opening (opened up there, it fell and toppled)."""
+
+    class LiftAndFail(RobotProcedure):
+        def steps(self):
+            model = collision_model(self.cell, [], 0.0)
+            yield from self.move_line(model, np.array([0.0, 0.0, 0.10]), 0.2, None, None, "up")
+            raise StepFailedError("the carry could not go on")
+
+    bottle = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1}"
+
+    def carry_fails_then_retry(cell):
+        params = GraspParams(haptic_feedback=True)
+        lift = LiftAndFail("Carry")
+        lift.cell = cell
+        first = py_trees.composites.Sequence(
+            "First", memory=True, children=[grasp_sequence(cell, params, name="Grasp"), lift]
+        )
+        return py_trees.composites.Sequence(
+            "Attempts",
+            memory=True,
+            children=[
+                py_trees.decorators.FailureIsSuccess("Failed Carry", first),
+                grasp_sequence(cell, params, name="Retry"),
+            ],
+        )
+
+    out = run_skills(one_object_scenario(tmp_path, bottle, "bottle"), carry_fails_then_retry)
+    assert out.status == Status.SUCCESS, out.reason
+    assert any(e["event"] == "set down what the last grip held" for e in out.events)
+    assert not out.verdict["objects"][0]["toppled"]
+    assert out.lifted_m > 0.025

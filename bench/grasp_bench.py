@@ -13,6 +13,7 @@ set up and to score; the skills never do.
 from __future__ import annotations
 
 import argparse
+import collections
 import math
 import statistics
 import tempfile
@@ -32,6 +33,14 @@ from tasks.episode import start_episode, workcell
 from tasks.registry import task_names
 from worlds.scenario import load_scenario
 
+CORRECTIONS = (
+    "descent correction",
+    "re-centre",
+    "lateral re-centre",
+    "top felt on the pads",
+    "height search",
+    "set down what the last grip held",
+)
 OBJECTS = (
     "{name: can, shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}",
     "{name: box, shape: box, size: [0.06, 0.06, 0.18], mass: 0.25}",
@@ -79,6 +88,8 @@ def episode(folder: Path, k: int, haptic: bool, error_m: float) -> dict:
         while status in (Status.RUNNING, Status.INVALID) and ep.robot.time < 60.0:
             status = ep.tick()
         report = ep.judge.evaluate()["objects"][0]
+        log = py_trees.blackboard.Blackboard.storage.get("/grasp/log")
+        events = [e["event"] for e in (log.events if log else [])]
         return {
             "object": obj.name,
             "error_m": math.hypot(dx, dy),
@@ -88,6 +99,7 @@ def episode(folder: Path, k: int, haptic: bool, error_m: float) -> dict:
             "reason": ep.observer.reason() if status != Status.SUCCESS else "",
             "robot_time_s": ep.robot.time,
             "wall_time_s": time.perf_counter() - wall,
+            "events": events,
         }
     finally:
         ep.client.disconnect()
@@ -113,6 +125,9 @@ def main() -> None:
                 f"{name:>6}: in bin {binned}/{len(rows)}, glass broken {broken}/{len(fragile)}, "
                 f"toppled {toppled}, robot time per pick {per_pick:.1f} s (median), x real time {speed:.1f}"
             )
+            touched = collections.Counter(e for r in rows for e in r["events"] if e in CORRECTIONS)
+            if touched:
+                print("        " + ", ".join(f"{what} x{n}" for what, n in sorted(touched.items())))
             for r in rows:
                 if not r["in_bin"] or r["broken"]:
                     why = r["reason"] or "not in bin"

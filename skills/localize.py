@@ -105,6 +105,7 @@ class LocalizeParams(BaseModel):
     landing_probe_m: float = Field(0.03, gt=0.0)  # either side of the first landing
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
+    side_probe_doubt_m: float = Field(0.012, ge=0.0)  # pads feel the sides when the centre is less sure
 
 
 @dataclass
@@ -318,8 +319,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         supports = [Support((float(u[0]), float(u[1])), s_in)]
         v = np.array([-u[1], u[0]])
         guess = (s_in + self._mid_half()) * u + float(np.dot(h.position, v)) * v
-        # Its two sides across the line, with wrist pads 9 and 7 turning the base gently.
-        for turn in (1.0, -1.0):
+        # Its two sides across the line, with wrist pads 9 and 7 turning the base gently: only
+        # where the sweep left the centre in doubt across the line (the fingers' first straddle
+        # must have the object between its pads); else the fingers find the sides themselves.
+        turns = (1.0, -1.0) if _doubt_across(h, v) > p.side_probe_doubt_m else ()
+        for turn in turns:
             side = yield from self._side(u, s_in, guess, turn)
             if side is not None:
                 supports.append(side)
@@ -1149,6 +1153,14 @@ def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard
         return guard(snap) if guard is not None else None
 
     return check
+
+
+def _doubt_across(h: Hypothesis, v: np.ndarray) -> float:
+    """How far (two sigma) the hypothesis' centre may be off along the direction v."""
+    axis = np.array(h.axis, dtype=float)
+    axis /= max(float(np.linalg.norm(axis)), 1e-9)
+    major, minor = float(abs(axis @ v)), float(abs(axis[0] * v[1] - axis[1] * v[0]))
+    return math.hypot(major * h.uncertainty[0], minor * h.uncertainty[1])
 
 
 def _inside(point: tuple[float, float], h: Hypothesis, margin: float) -> bool:

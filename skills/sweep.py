@@ -335,7 +335,9 @@ class SweepTable(py_trees.behaviour.Behaviour):
         p = self.params
         here = self._robot_q()
         if self._shape is None:  # from wherever the arm is, through the arm straight up
-            up = np.array([pan, *STRAIGHT_UP, *here[3:]])
+            # The base keeps its angle on the way up: turning it while the arm is still low
+            # (a probe's last pose beside an object) would swing the arm through what stands there.
+            up = np.array([here[0], *STRAIGHT_UP, *here[3:]])
             up[3] = self._hover_of(shape).pose(pan)[3]
             yield "up", up, p.move_speed_scale, False
         elif self._low:
@@ -459,6 +461,9 @@ class SweepTable(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         robot = self._robot
         assert robot is not None
+        if self._current is None:  # the plan had nothing (more) to do
+            self.feedback_message = "nothing to sweep"
+            return Status.SUCCESS
         snap = robot.sense()
         motion = snap.motion
         if motion.motion_id != self._motion_id or motion.state is MotionState.MOVING:

@@ -313,19 +313,19 @@ def plan_lines(workcell: Workcell, p: SweepParams) -> list[Line]:
 def push_guard(
     p: SweepParams, base: np.ndarray, start: Snapshot, direction: np.ndarray | None, lowest: float
 ) -> Guard:
-    """Stop on a push at the fingertips against `direction` (x, y), on any force, or on the taxels.
+    """Stop on a push at the tool below the wrist, on any force change, or on the taxels.
 
-    A horizontal push f at the fingers shows in the torque about the horizontal axis across
-    the motion as f times the sensor's height above the touch. direction None (lowering):
-    any torque about a horizontal axis. `lowest`: the fingers' lowest point below the TCP.
+    A horizontal push f at the fingers shows in the torque about a horizontal axis as f times
+    the sensor's height above the touch: against the motion (`direction`, x, y) about the axis
+    across it; from the side (the gripper body passing an object) about the axis along it.
+    The torque's horizontal part is averaged over four control periods, then its size read.
+    `lowest`: the fingers' lowest point below the TCP.
     """
     lever = float(fk(start.q, 0.0, base)[2, 3] - fk(start.q, rm.TOOL_OFFSET, base)[2, 3]) + lowest
     lever = max(lever - CONTACT_UP_M, 0.05)
-    # Lowering, a top meets the fingers from below: the force tells; the torque's two noisy
-    # components together need a higher bar.
-    limit = p.ee_push_n if direction is not None else 2 * p.ee_push_n
-    history: deque[float] = deque(maxlen=4)
+    history: deque[np.ndarray] = deque(maxlen=4)
     rest_taxels = np.asarray(start.taxels, dtype=float)
+    rest_force = np.asarray(start.wrench[:3], dtype=float)
     across = None
     if direction is not None:
         d = np.array([direction[0], direction[1], 0.0])
@@ -333,15 +333,13 @@ def push_guard(
 
     def guard(snap: Snapshot) -> str | None:
         rot = fk(snap.q, 0.0, base)[:3, :3]
-        force = rot @ snap.wrench[:3]
-        torque = rot @ snap.wrench[3:]
-        push = float(torque @ across) if across is not None else float(np.hypot(*torque[:2]))
-        push /= lever
-        history.append(push)
-        mean = float(np.mean(history))
-        if mean > limit or push > 2 * limit:
+        torque = (rot @ snap.wrench[3:])[:2] / lever
+        history.append(torque)
+        mean = float(np.linalg.norm(np.mean(history, axis=0)))
+        ahead = float(torque @ across[:2]) if across is not None else 0.0
+        if mean > p.ee_push_n or ahead > 2 * p.ee_push_n:
             return f"wrist push {mean:.2f} N"
-        f = float(np.linalg.norm(force))
+        f = float(np.linalg.norm(snap.wrench[:3] - rest_force))
         if f > p.ee_force_n:
             return f"wrist force {f:.1f} N"
         load = float(window_load(snap.taxels, rest_taxels).max())
@@ -642,6 +640,11 @@ class EndEffectorSweep(py_trees.behaviour.Behaviour):
         yield from self._rise()
         target = self._pose(line, s, self._z_hover)
         here = self._tcp()
+        if here[2] < self._z_hover - 0.02 and not self._low:  # wherever another skill left it: up first
+            up = fk(self._q(), rm.TOOL_OFFSET, self._base())
+            up[2, 3] = self._z_hover + UPRIGHT_BODY_M
+            yield from self._line_to("up", up, 0.3, None, guarded=False)
+            here = self._tcp()
         if here[2] > self._z_hover - 0.02:  # a straight move above everything
             line_move = straight_line(
                 self._world, self._q(), target, keep_orientation=False, gripper_width=p.ee_width_m

@@ -313,7 +313,7 @@ def plan_lines(workcell: Workcell, p: SweepParams) -> list[Line]:
 def push_guard(
     p: SweepParams, base: np.ndarray, start: Snapshot, direction: np.ndarray | None, lowest: float
 ) -> Guard:
-    """Stop on a push at the tool below the wrist, on any force change, or on the taxels.
+    """Stop on a push at the tool below the wrist, on any strong force, or on the taxels.
 
     A horizontal push f at the fingers shows in the torque about a horizontal axis as f times
     the sensor's height above the touch: against the motion (`direction`, x, y) about the axis
@@ -325,7 +325,6 @@ def push_guard(
     lever = max(lever - CONTACT_UP_M, 0.05)
     history: deque[np.ndarray] = deque(maxlen=4)
     rest_taxels = np.asarray(start.taxels, dtype=float)
-    rest_force = np.asarray(start.wrench[:3], dtype=float)
     across = None
     if direction is not None:
         d = np.array([direction[0], direction[1], 0.0])
@@ -339,7 +338,7 @@ def push_guard(
         ahead = float(torque @ across[:2]) if across is not None else 0.0
         if mean > p.ee_push_n or ahead > 2 * p.ee_push_n:
             return f"wrist push {mean:.2f} N"
-        f = float(np.linalg.norm(snap.wrench[:3] - rest_force))
+        f = float(np.linalg.norm(snap.wrench[:3]))  # compensated: zero but for contacts
         if f > p.ee_force_n:
             return f"wrist force {f:.1f} N"
         load = float(window_load(snap.taxels, rest_taxels).max())

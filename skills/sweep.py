@@ -309,7 +309,9 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 return None
             low = shape.pose(pan)
             here = self._robot_q()
-            yield f"{self._label}: lower", low, speed_scale(here, low, p.lower_speed_m_s), True
+            # Outside the region (an arc's start) nothing can stand under the arm: briskly.
+            speed = p.lower_speed_m_s if check else p.free_lower_speed_m_s
+            yield f"{self._label}: lower", low, speed_scale(here, low, speed), True
             self._low = True
             if not self._touched:
                 assert self.coverage is not None

@@ -794,6 +794,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         yield from self._line_to(above, p.rise_speed_m_s, "down", guard)
         result = self._result
         assert result is not None
+        high = result.touched  # above the tallest object expected: no top (a blip, or a start)
         if not result.touched:
             yield from self._line_to(
                 np.array([*point, lowest - BODY_ABOVE_TCP]), p.tip_top_speed_m_s, "top", guard
@@ -801,7 +802,8 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             result = self._result
             assert result is not None
         top = None
-        if result.touched and (result.reason.startswith("wrench") or result.reason.startswith("pad 10")):
+        felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
+        if result.touched and felt and not high:
             top = float(self._tcp(result.snap)[2, 3] + BODY_ABOVE_TCP)
             # Off the top first: a guard started while pressing lets the rise go.
             up = self._tcp(result.snap)[:3, 3] + np.array([0.0, 0.0, 0.02])

@@ -61,7 +61,7 @@ class SweepParams(BaseModel):
     mid_clearance_depth_m: float = Field(0.04, ge=0.0)  # tip forearms keep off felt objects this deep
     landing_clearance_m: float = Field(0.02, ge=0.0)  # keep landing pads this far from felt objects (m)
     hover_clearance_m: float = Field(0.03, ge=0.0)  # hover poses clear the tallest object by this
-    lower_speed_m_s: float = Field(0.15, gt=0.0, le=0.5)  # lowering onto something only presses it down
+    lower_speed_m_s: float = Field(0.08, gt=0.0, le=0.5)  # onto a top: the soft pads give before they tell
     free_lower_speed_m_s: float = Field(0.35, gt=0.0, le=0.5)  # ... onto ground outside the region
     backoff_m: float = Field(0.03, ge=0.0)  # back-off along the arc at the touching pad
     hop_retry_deg: float = Field(5.0, gt=0.0)  # further along after landing on something

@@ -68,8 +68,9 @@ def _print_record(record: dict[str, Any]) -> None:
         table = Table(title="the judge", title_justify="left")
         for col in ("object", "felt", "moved (m)", "toppled", "in bin", "broken"):
             table.add_column(col)
+        touched = {c.get("object") for c in contacts}
         for o in objects:
-            felt = {True: "yes", False: "[red]no[/]", None: "-"}[o.get("touched")]
+            felt = "yes" if o.get("touched", o["name"] in touched) else "[red]no[/]"
             table.add_row(
                 o["name"],
                 felt,
@@ -82,14 +83,13 @@ def _print_record(record: dict[str, Any]) -> None:
     per_object = record.get("object_results") or []
     if per_object:
         table = Table(title="what the robot did per hypothesis", title_justify="left")
-        for col in ("hypothesis", "estimate (m)", "attempts", "cleared", "failures"):
+        for col in ("look", "hypothesis", "estimate (m)", "attempts", "cleared", "failures"):
             table.add_column(col)
         for r in per_object:
             xy = ", ".join(f"{v:+.3f}" for v in r.get("estimate_xy", []))
             failures = "; ".join(r.get("failures", [])) or "-"
-            table.add_row(
-                r["hypothesis"], xy, str(r["attempts"]), "yes" if r["cleared"] else "[red]no[/]", failures
-            )
+            cleared = "yes" if r["cleared"] else "[red]no[/]"
+            table.add_row(r.get("look", ""), r["hypothesis"], xy, str(r["attempts"]), cleared, failures)
         console.print(table)
     colour = {"success": "green", "failure": "yellow", "error": "red"}[record["outcome"]]
     reason = f" ({record['reason']})" if record.get("reason") else ""

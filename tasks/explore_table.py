@@ -37,6 +37,7 @@ from skills.sweep import SweepTable
 from skills.sweep_ee import EndEffectorSweep
 from skills.sweep_plan import SweepParams
 from skills.workcell import Workcell
+from tasks.gentle import disturbance
 from tasks.params import skill_params
 from tasks.registry import Task, register
 from worlds.scenario import Scenario
@@ -52,7 +53,6 @@ KEYS = {
     "phases_key": f"{NAMESPACE}/phases",
     "workcell_key": f"{NAMESPACE}/workcell",
 }
-MAX_PUSH_M = 0.02  # exploring must not push an object further than this
 
 
 class NoteWorkcell(py_trees.behaviour.Behaviour):
@@ -228,8 +228,6 @@ def evaluate(
         obj["match"] = by_name.get(obj["name"], {"found": False})
     found = [o["name"] for o in objects if o["match"].get("found")]
     missed = [o["name"] for o in objects if not o["match"].get("found")]
-    toppled = [o["name"] for o in objects if o["toppled"]]
-    pushed = [o["name"] for o in objects if o["max_moved_m"] > MAX_PUSH_M]
     coverage = results.get("coverage")
     touches = results.get("probe_touches") or []
     errors = {
@@ -258,10 +256,9 @@ def evaluate(
     }
     if status != Status.SUCCESS:
         return "failure", "", extra
-    if toppled:
-        return "failure", f"toppled: {', '.join(toppled)}", extra
-    if pushed:
-        return "failure", f"pushed more than {MAX_PUSH_M * 100:.0f} cm: {', '.join(pushed)}", extra
+    disturbed = disturbance(objects)
+    if disturbed:
+        return "failure", disturbed, extra
     if missed:
         return "failure", f"not found: {', '.join(missed)}", extra
     return "success", "", extra

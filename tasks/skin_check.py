@@ -26,12 +26,12 @@ from skills.sim_timeout import SimTimeout
 from skills.sweep import SweepTable
 from skills.sweep_plan import SweepParams
 from skills.workcell import Workcell
+from tasks.gentle import disturbance
 from tasks.params import skill_params
 from tasks.registry import Task, register
 from worlds.scenario import Scenario
 
 NAMESPACE = "/skin_check"
-MAX_PUSH_M = 0.02  # a sweep that pushes an object further than this was not gentle
 
 
 def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviour:
@@ -57,8 +57,6 @@ def evaluate(
     names = [o["name"] for o in verdict["objects"]]
     for obj in verdict["objects"]:
         obj["touched"] = obj["name"] in touched
-    toppled = [o["name"] for o in verdict["objects"] if o["toppled"]]
-    pushed = [o["name"] for o in verdict["objects"] if o["max_moved_m"] > MAX_PUSH_M]
     extra = {
         "contacts": labelled,
         "n_contacts": len(contacts),
@@ -68,10 +66,9 @@ def evaluate(
     }
     if status != Status.SUCCESS:
         return "failure", "", extra
-    if toppled:
-        return "failure", f"toppled: {', '.join(toppled)}", extra
-    if pushed:
-        return "failure", f"pushed more than {MAX_PUSH_M * 100:.0f} cm: {', '.join(pushed)}", extra
+    disturbed = disturbance(verdict["objects"])
+    if disturbed:
+        return "failure", disturbed, extra
     return "success", "", extra
 
 

@@ -885,6 +885,15 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         result = plan_to_pose(
             self._world, self._robot_q(), pose, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width
         )
+        if not result.ok and (yield from self._escape(result.reason)):
+            result = plan_to_pose(
+                self._world,
+                self._robot_q(),
+                pose,
+                time_budget_s=1.0,
+                seed=0,
+                gripper_width=snap.gripper_width,
+            )
         if not result.ok or result.path is None:
             self.feedback_message = f"cannot reach above the hypothesis: {result.reason}"
             return False
@@ -903,12 +912,26 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         start = self._robot_q()
         snap = self._robot.sense()
         result = plan(self._world, start, q, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width)
+        if not result.ok and (yield from self._escape(result.reason)):
+            start = self._robot_q()
+            result = plan(self._world, start, q, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width)
         if not result.ok or result.path is None:
             self.feedback_message = f"no path: {result.reason}"
             return False
         guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
         yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False)
         return True
+
+    def _escape(self, reason: str | None) -> Iterator[_Move | _Grip]:
+        """Where the planner finds the arm's start inside a hypothesis' margin (a probe left it
+        close by): straight up out of it, the tool kept as it is; whether it moved."""
+        if not reason or "start in collision" not in reason:
+            return False
+        assert self._robot is not None
+        tcp = self._tcp(self._robot.sense())
+        up = tcp[:3, 3] + np.array([0.0, 0.0, 0.15])
+        yield from self._line_to(up, self.params.rise_speed_m_s, "escape", GuardSpec(ALL_PADS), check=False)
+        return bool(self._result is not None and not self._result.reason.startswith("no line"))
 
     def _rise(self, z_tcp: float) -> Iterator[_Move | _Grip]:
         assert self._robot is not None

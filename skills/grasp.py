@@ -86,6 +86,7 @@ LATERAL_EDGE_EXTRA_M = 0.006  # beyond the offset read at a pad's edge (the obje
 MAX_LATERAL = 2  # off a contact that stopped a descent, at once
 HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was never felt
 REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
+CARRY_GRIP_PER_WEIGHT = 2.0  # the weaker finger's force floor for the carry, per newton of weight
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
 PAD_GUARD = GuardSpec()  # every AIRSKIN pad: free-space moves stop on any touch
 
@@ -871,6 +872,13 @@ class LiftAndCheck(_GraspBehaviour):
             if not slipping:
                 grip.weight_n = weight
                 grip.centroid = c1
+                # The carry swings what hangs from the pinch: hold a heavier object harder, in
+                # proportion to the weight felt, always under the excessive ceiling.
+                low, high = regulator.band
+                floor = min(CARRY_GRIP_PER_WEIGHT * weight, params.excessive_force_n - 3.5)
+                if floor > low:
+                    regulator.band = (floor, min(floor + (high - low), params.excessive_force_n - 1.0))
+                    regulator.safe_run = 0
                 self.feedback_message = f"weight {weight:.2f} N, drift {drift:.2f} rows"
                 return
             if attempt == params.max_regrip:

@@ -78,6 +78,7 @@ SLOW_ZONE_M = 0.025  # the last part of a haptic descent, where the gripper body
 SLOW_DESCENT_M_S = 0.008
 TIP_SLOW_ABOVE_M = 0.008  # the slow crossing of the felt top by the fingertips starts this high
 TIP_SLOW_BELOW_M = 0.004  # and ends this far below it (a felt top is known to 1-2 mm)
+CLOSE_STALL_S = 2.0  # fingers closing no further for this long, without both pads touching, stalled
 # The fingers close slowly (their lead small) only from this much wider than the estimated width.
 CLOSE_SLOW_ABOVE_M = 0.008
 RELIEF_M = 0.004
@@ -635,6 +636,7 @@ class CloseHaptic(_GraspBehaviour):
         lowered = False
         laterals = 0
         target = as_estimate(self.bb.target)
+        progress_width, progress_time = self.snap.gripper_width, self.robot.time
         while True:
             while True:
                 yield
@@ -663,9 +665,19 @@ class CloseHaptic(_GraspBehaviour):
                             model, down, 0.02, guard, snap.gripper_width + 0.012, "lower"
                         )
                         self.log.note(self.snap.time, "top felt on the pads", top_z=round(float(top), 3))
+                        progress_width, progress_time = self.snap.gripper_width, self.robot.time
                         continue
                     break
                 width = snap.gripper_width
+                if width < progress_width - 0.001:
+                    progress_width, progress_time = width, snap.time
+                elif snap.time - progress_time > CLOSE_STALL_S:
+                    # The fingers stopped closing with both pads not touching: the object is held
+                    # on a finger's unfelt edge (or pushed against something). Let go and fail.
+                    yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
+                    raise StepFailedError(
+                        f"the closing stalled at {width * 100:.1f} cm, pads {np.round(forces, 1)} N"
+                    )
                 shift = min(width / 2 - grasp.width_across / 2, width / 2 - 0.004)
                 side = 1.0 if touching[0] else -1.0
                 may_recentre = recentres < params.max_recentre and shift > params.recentre_min_m
@@ -690,6 +702,7 @@ class CloseHaptic(_GraspBehaviour):
                     yield from self.move_line(
                         model, side * shift * grasp.closing_axis, 0.03, guard, width + 0.002, "re-centre"
                     )
+                    progress_width, progress_time = self.snap.gripper_width, self.robot.time
                     continue
                 if width < max(0.004, 0.5 * grasp.width_across):
                     # Closed past half the width it expects with no touch: nothing is between them.
@@ -712,6 +725,7 @@ class CloseHaptic(_GraspBehaviour):
                         searched = True
                         recentres = 0
                         last_side = 0.0
+                        progress_width, progress_time = self.snap.gripper_width, self.robot.time
                         continue
                     self.bb.target = target.searched_across(grasp.closing_yaw)
                     raise StepFailedError("closed on nothing")
@@ -769,6 +783,7 @@ class CloseHaptic(_GraspBehaviour):
             rest = yield from self.rest_forces()
             touch = TouchDetector(rest, params.touch_n)
             recentres, last_side = 0, 0.0
+            progress_width, progress_time = self.snap.gripper_width, self.robot.time
         snap = self.snap
         z = float(tool_pose(self.robot.commanded_q, model.base_pose)[2, 3])
         if abs(z - grasp.grasp_z) > 1e-3:

@@ -100,10 +100,11 @@ class LocalizeParams(BaseModel):
     budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
     crowding_tolerance_m: float = Field(0.005, ge=0.0)  # into the 1 cm margin kept around others
     max_crowding_m: float = Field(0.05, ge=0.0)  # into a hypothesis not localized yet (its extent is a guess)
-    tip_top_speed_m_s: float = Field(0.05, gt=0.0)  # the gripper's soft bottom down onto a top
+    tip_top_speed_m_s: float = Field(0.03, gt=0.0)  # the gripper's soft bottom down onto a top
     landing_step_m: float = Field(0.05, gt=0.0)  # apart along the doubtful line, looking for a top
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
+    side_probe_doubt_m: float = Field(0.012, ge=0.0)  # pads feel the sides when the centre is less sure
 
 
 @dataclass
@@ -317,8 +318,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         supports = [Support((float(u[0]), float(u[1])), s_in)]
         v = np.array([-u[1], u[0]])
         guess = (s_in + self._mid_half()) * u + float(np.dot(h.position, v)) * v
-        # Its two sides across the line, with wrist pads 9 and 7 turning the base gently.
-        for turn in (1.0, -1.0):
+        # Its two sides across the line, with wrist pads 9 and 7 turning the base gently: only
+        # where the sweep left the centre in doubt across the line (the fingers' first straddle
+        # must have the object between its pads); else the fingers find the sides themselves.
+        turns = (1.0, -1.0) if _doubt_across(h, v) > p.side_probe_doubt_m else ()
+        for turn in turns:
             side = yield from self._side(u, s_in, guess, turn)
             if side is not None:
                 supports.append(side)
@@ -762,9 +766,16 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
                 continue  # that is another object's top
             tried += 1
-            top = yield from self._body_top(point, yaw, h)
-            if top is not None:
-                hit = point
+            landed = yield from self._body_top(point, yaw, h)
+            # Pressed near the bottom's edge: the top reaches out beyond it; land again over
+            # where it pressed, until the top presses near the middle (its centre).
+            for _ in range(2):
+                if landed is None or np.linalg.norm(landed[1] - point) < 0.02 or self._over_budget():
+                    break
+                point = landed[1]
+                landed = (yield from self._body_top(point, yaw, h)) or landed
+            if landed is not None:
+                top, hit = landed
                 break
         if hit is None:
             yield from self._rise_clear()
@@ -772,10 +783,12 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         return (yield from self._fingers(h, hit, [], top, line_yaw))
 
     def _body_top(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Move | _Grip]:
-        """The open gripper lowered at point until pad 10's bottom meets a top; its z, or None.
+        """The open gripper lowered at point until pad 10's bottom meets a top: (top z, its centre).
 
         Quickly down to the highest top there can be, then slowly to the lowest; the wrist's
-        wrench (pad 10 hangs on the gripper, beyond the sensor) stops it at the first touch.
+        wrench (pad 10 hangs on the gripper, beyond the sensor) stops it at the first touch,
+        and its torque says where under the flat bottom the top pressed: the top's centre,
+        to a few mm, so the fingers then come down clear of its rim. None: no top there.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -790,20 +803,40 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         yield from self._line_to(above, p.rise_speed_m_s, "down", guard)
         result = self._result
         assert result is not None
+        high = result.touched  # above the tallest object expected: no top (a blip, or a start)
         if not result.touched:
             yield from self._line_to(
                 np.array([*point, lowest - BODY_ABOVE_TCP]), p.tip_top_speed_m_s, "top", guard
             )
             result = self._result
             assert result is not None
-        top = None
-        if result.touched and (result.reason.startswith("wrench") or result.reason.startswith("pad 10")):
+        landed = None
+        felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
+        if result.touched and felt and not high:
             top = float(self._tcp(result.snap)[2, 3] + BODY_ABOVE_TCP)
+            landed = (top, self._pressed_at(result.snap, point))
             # Off the top first: a guard started while pressing lets the rise go.
             up = self._tcp(result.snap)[:3, 3] + np.array([0.0, 0.0, 0.02])
             yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)
         self.feedback_message = f"top: {result.reason or 'nothing'}"
-        return top
+        return landed
+
+    def _pressed_at(self, snap: Snapshot, fallback: np.ndarray) -> np.ndarray:
+        """Where a top pushing up on the tool pressed, from the wrist's torque (x, y; world).
+
+        The sensor's z points down the tool: a top pushing up is F = (0, 0, -f) at r, so the
+        torque r x F is (-f r_y, f r_x, 0). Off the gripper's bottom: the fallback.
+        """
+        force, torque = snap.wrench[:3], snap.wrench[3:]
+        f = -float(force[2])
+        if f < 2.0:
+            return fallback
+        local = np.array([torque[1] / f, -torque[0] / f])
+        half = np.array(rm.GRIPPER_BODY_SIZE[:2]) / 2 + rm.PAD_THICKNESS + 0.02  # a rim at the edge
+        if np.any(np.abs(local) > half):
+            return fallback
+        tcp = self._tcp(snap)
+        return tcp[:2, 3] + tcp[:2, :2] @ local
 
     # -- gripper probes --------------------------------------------------------------------------
     def _slide(
@@ -1132,6 +1165,14 @@ def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard
         return guard(snap) if guard is not None else None
 
     return check
+
+
+def _doubt_across(h: Hypothesis, v: np.ndarray) -> float:
+    """How far (two sigma) the hypothesis' centre may be off along the direction v."""
+    axis = np.array(h.axis, dtype=float)
+    axis /= max(float(np.linalg.norm(axis)), 1e-9)
+    major, minor = float(abs(axis @ v)), float(abs(axis[0] * v[1] - axis[1] * v[0]))
+    return math.hypot(major * h.uncertainty[0], minor * h.uncertainty[1])
 
 
 def _inside(point: tuple[float, float], h: Hypothesis, margin: float) -> bool:

@@ -18,7 +18,10 @@ next seed while the budget lasts.
 Determinism: with a seed, OMPL's global RNG is re-seeded before each plan (OMPL 2.0.1
 logs "Random number generation already started" but does re-seed: checked, also across
 processes) and shortcutting uses a numpy generator from the same seed, with a fixed
-number of attempts. Results repeat exactly as long as neither time budget runs out.
+number of attempts. Seeded, every budget is one of work, not time: OMPL stops after
+``time_budget_s`` x 20,000 validity checks (the nominal rate), shortcutting after its
+attempts, re-planning after 3 attempts; the wall time is only a safety net five times
+the budget. So a plan repeats exactly on a loaded machine too (trial workers, CI).
 """
 
 from __future__ import annotations
@@ -42,6 +45,9 @@ from skills.motion.collision import MAX_GRIPPER_WIDTH, CollisionModel
 DENSE_STEP_M = 0.01
 MOTION_RESOLUTION_RAD = 0.0077
 SHORTCUT_ATTEMPTS = 8
+NOMINAL_CHECKS_PER_S = 20000  # validity checks a second on this machine kind (fcl, ~42 us each)
+WALL_SAFETY = 5.0  # a seeded plan may take this many times its budget on a loaded machine
+SEEDED_ATTEMPTS = 3  # re-plans after a failed dense re-check, seeded
 RRT_RANGE_RAD = 1.5
 PLANNERS = (
     "RRTConnect",
@@ -143,17 +149,18 @@ def _segment_free(model: CollisionModel, a: np.ndarray, b: np.ndarray, width: fl
 def shortcut(
     model: CollisionModel,
     path: np.ndarray,
-    budget_s: float = 0.05,
+    budget_s: float | None = 0.05,
     rng: np.random.Generator | None = None,
     attempts: int = SHORTCUT_ATTEMPTS,
     gripper_width: float = MAX_GRIPPER_WIDTH,
 ) -> np.ndarray:
     """Shorten a valid path: greedy vertex reduction, then random shortcuts between path points.
 
-    Every new segment is checked densely, so a valid path stays valid.
+    Every new segment is checked densely, so a valid path stays valid. `budget_s` None:
+    no time limit (the work is bounded by the path and `attempts`: repeatable).
     """
     rng = rng if rng is not None else np.random.default_rng(0)
-    deadline = time.perf_counter() + budget_s
+    deadline = time.perf_counter() + budget_s if budget_s is not None else math.inf
     path = [np.asarray(q, float) for q in path]
     # greedy: from each kept vertex, jump to the farthest vertex it sees straight
     reduced, i = [path[0]], 0
@@ -236,6 +243,7 @@ def _ompl_path(
     budget_s: float,
     width: float,
     dense_motions: bool = True,
+    max_checks: int | None = None,
 ) -> np.ndarray | None:
     space = ob.RealVectorStateSpace(6)
     bounds = ob.RealVectorBounds(6)
@@ -245,8 +253,10 @@ def _ompl_path(
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
     is_valid = model.is_valid
+    checks = [0]
 
     def valid(state: ob.State) -> bool:
+        checks[0] += 1
         return bool(is_valid(state[0:6], width))  # slice: list(state) never ends; bool: not numpy.bool_
 
     setup.setStateValidityChecker(valid)
@@ -270,6 +280,10 @@ def _ompl_path(
         ob.timedPlannerTerminationCondition(max(budget_s, 1e-3)),
         ob.exactSolnPlannerTerminationCondition(setup.getProblemDefinition()),
     )
+    if max_checks is not None:  # a budget of work, not of time: the same on any machine, any load
+        condition = ob.plannerOrTerminationCondition(
+            condition, ob.PlannerTerminationCondition(lambda: checks[0] >= max_checks)
+        )
     status = setup.solve(condition)
     if status != ob.PlannerStatus.EXACT_SOLUTION:
         return None
@@ -324,17 +338,23 @@ def plan(
     rng = np.random.default_rng(seed)
     attempt = 0
     failure = f"no collision-free path within {time_budget_s:g} s"
+    # Seeded, the budgets are of work (validity checks at the nominal rate, a number of
+    # attempts) and the wall time only a generous safety net: the same plan under any load.
+    repeatable = seed is not None
+    wall_s = time_budget_s * (WALL_SAFETY if repeatable else 1.0)
+    max_checks = int(time_budget_s * NOMINAL_CHECKS_PER_S) if repeatable else None
     while True:
-        left = time_budget_s - (time.perf_counter() - t0)
-        if left <= 0:
+        left = wall_s - (time.perf_counter() - t0)
+        if left <= 0 or (repeatable and attempt >= SEEDED_ATTEMPTS):
             return done(None, failure)
         if seed is not None:
             _seed_ompl(seed + attempt)
-        raw = _ompl_path(model, start_q, goal_q, planner, left, gripper_width)
+        raw = _ompl_path(model, start_q, goal_q, planner, left, gripper_width, max_checks=max_checks)
         if raw is None:
             return done(None, failure)
         raw[0], raw[-1] = start_q, goal_q
-        path = shortcut(model, raw, simplify_budget_s, rng, gripper_width=gripper_width)
+        budget = None if repeatable else simplify_budget_s
+        path = shortcut(model, raw, budget, rng, gripper_width=gripper_width)
         hit = first_dense_collision(model, path, DENSE_STEP_M, gripper_width)
         if hit is None:
             return done(path, None)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import time
 
 import numpy as np
 import pytest
@@ -92,6 +93,20 @@ def test_deterministic_with_a_seed(walled: CollisionModel) -> None:
     first, second = plan(walled, a, b, seed=3), plan(walled, a, b, seed=3)
     assert first.ok and not first.straight
     assert np.array_equal(first.path, second.path)
+
+
+def test_a_seeded_plan_is_the_same_on_a_slow_machine(walled: CollisionModel, monkeypatch) -> None:
+    """Budgets of work, not time: a clock running 20x fast (a loaded machine) changes nothing."""
+    import skills.motion.planner as planner
+
+    a, b = _problems(walled, 1, seed=5)[0]
+    calm = plan(walled, a, b, seed=3)
+    real = time.perf_counter
+    start = real()
+    monkeypatch.setattr(planner.time, "perf_counter", lambda: start + 20 * (real() - start))
+    loaded = plan(walled, a, b, seed=3)
+    assert calm.ok and not calm.straight and loaded.ok
+    assert np.array_equal(calm.path, loaded.path)
 
 
 def test_start_in_collision_names_the_pair(walled: CollisionModel) -> None:

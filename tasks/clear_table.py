@@ -115,7 +115,26 @@ class Attempts(py_trees.decorators.Decorator):
         return status
 
 
-class OnRetry(py_trees.decorators.Decorator):
+class MaybeDecorator(py_trees.decorators.Decorator):
+    """A decorator that may leave its child unticked for a whole run (`runs_child` says)."""
+
+    def runs_child(self) -> bool:
+        return True
+
+    def tick(self):
+        """As `Decorator.tick`, except that the child is ticked only if `runs_child()`."""
+        if self.status != Status.RUNNING:
+            self.initialise()
+        if self.runs_child():
+            yield from self.decorated.tick()
+        new_status = self.update()
+        if new_status != Status.RUNNING:
+            self.stop(new_status)
+        self.status = new_status
+        yield self
+
+
+class OnRetry(MaybeDecorator):
     """Run the child only on a retry (the attempts node has failed before): else SUCCESS at once."""
 
     def __init__(self, name: str, child: py_trees.behaviour.Behaviour, attempts: Attempts) -> None:
@@ -126,17 +145,8 @@ class OnRetry(py_trees.decorators.Decorator):
     def initialise(self) -> None:
         self._skip = self.attempts_node.tries == 0
 
-    def tick(self):
-        """As `Decorator.tick`, except that on a first attempt the child is never ticked."""
-        if self.status != Status.RUNNING:
-            self.initialise()
-        if not self._skip:
-            yield from self.decorated.tick()
-        new_status = self.update()
-        if new_status != Status.RUNNING:
-            self.stop(new_status)
-        self.status = new_status
-        yield self
+    def runs_child(self) -> bool:
+        return not self._skip
 
     def update(self) -> Status:
         if self._skip:
@@ -146,7 +156,7 @@ class OnRetry(py_trees.decorators.Decorator):
         return self.decorated.status
 
 
-class ForEachObject(py_trees.decorators.Decorator):
+class ForEachObject(MaybeDecorator):
     """Run the child once per hypothesis: the target key holds the current one.
 
     A child's failure is recorded and the next object taken (give up and go on); SUCCESS
@@ -198,17 +208,8 @@ class ForEachObject(py_trees.decorators.Decorator):
         self._start = self._robot.time if self._robot is not None else 0.0
         return True
 
-    def tick(self):
-        """As `Decorator.tick`, except that with no hypothesis at all the child is never ticked."""
-        if self.status != Status.RUNNING:
-            self.initialise()
-        if self._has_target:
-            yield from self.decorated.tick()
-        new_status = self.update()
-        if new_status != Status.RUNNING:
-            self.stop(new_status)
-        self.status = new_status
-        yield self
+    def runs_child(self) -> bool:
+        return self._has_target
 
     def update(self) -> Status:
         if not self._has_target:

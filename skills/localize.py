@@ -82,7 +82,7 @@ class LocalizeParams(BaseModel):
     max_half_width: float = Field(0.06, gt=0.0)  # the size class
     min_half_width: float = Field(0.02, gt=0.0)
     approach_speed_m_s: float = Field(0.5, gt=0.0)  # planned moves above everything expected
-    pad_speed_m_s: float = Field(0.1, gt=0.0)  # a soft pad towards an object (the sweep's speed)
+    pad_speed_m_s: float = Field(0.07, gt=0.0)  # a soft pad towards an object (the sweep's speed)
     lower_speed_m_s: float = Field(0.15, gt=0.0)  # landing the cane tip beside an object
     free_lower_speed_m_s: float = Field(0.35, gt=0.0)  # ... where the sweeps found the ground free
     top_speed_m_s: float = Field(0.04, gt=0.0)  # a soft pad onto a top: gentle enough for a glass

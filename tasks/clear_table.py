@@ -53,13 +53,13 @@ KEYS = {
     "coverage_key": f"{NAMESPACE}/coverage",
 }
 GRASP_KEYS = ("target_key", "hypotheses_key", "plan_key", "grip_key", "log_key")
-# The final look's hypotheses and what became of them; the rest is shared with the first.
+# The final look's hypotheses and what became of them; the rest (the coverage map too) is
+# shared with the first.
 FINAL_KEYS = {
     "hypotheses_key": f"{NAMESPACE}/final_hypotheses",
     "results_key": f"{NAMESPACE}/final_object_results",
     "touches_key": f"{NAMESPACE}/final_probe_touches",
     "rejected_key": f"{NAMESPACE}/final_rejected",
-    "coverage_key": f"{NAMESPACE}/final_coverage",
 }
 
 
@@ -255,14 +255,15 @@ def explore_subtree(
     """Explore: issue 4's cane sweep, contact clustering and localization, under this task's keys.
 
     The first look leaves the shadows behind the objects it found for the final look
-    (`final`: its own keys), which sweeps the table once they are in the bin.
+    (`final`: its own keys), which goes on from the first look's coverage map once those
+    objects are in the bin: cane-tip passes over only what the first look left unexplored.
     """
     from tasks.explore_table import explore_subtree as issue4_explore
 
     prefix = f"{NAMESPACE}/final_" if final else f"{NAMESPACE}/"
     keys = {
         "contacts_key": f"{prefix}contacts",
-        "coverage_key": f"{prefix}coverage",
+        "coverage_key": f"{NAMESPACE}/coverage",
         "hypotheses_key": hypotheses_key,
         "labels_key": f"{prefix}contact_clusters",
         "touches_key": f"{prefix}probe_touches",
@@ -270,7 +271,7 @@ def explore_subtree(
         "phases_key": f"{prefix}phases",
         "workcell_key": f"{NAMESPACE}/workcell",
     }
-    return issue4_explore(scenario, workcell, hypotheses_key, keys, shadows=False)
+    return issue4_explore(scenario, workcell, hypotheses_key, keys, shadows=False, resume=final)
 
 
 def _only(keys: dict[str, str], names: tuple[str, ...]) -> dict[str, str]:

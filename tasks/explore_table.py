@@ -119,6 +119,7 @@ def explore_subtree(
     hypotheses_key: str | None = None,
     keys: dict | None = None,
     shadows: bool = True,
+    resume: bool = False,
 ) -> py_trees.behaviour.Behaviour:
     """Sweep, cluster and localize: contacts -> localized hypotheses on `hypotheses_key`.
 
@@ -132,6 +133,8 @@ def explore_subtree(
     between objects. Sim-time budgets are shares of the scenario's robot-time budget.
     `shadows` False stops after the first sweep's hypotheses are localized (clear_table
     looks again once the objects found are gone, and nothing shadows the rest any more).
+    `resume` True: a look that goes on from an earlier one's coverage map (under
+    `coverage_key`): only the shadow passes over what that look left unexplored.
     """
     k = dict(KEYS if keys is None else keys)
     if hypotheses_key is not None:
@@ -187,6 +190,8 @@ def explore_subtree(
     # The first sweep is the cane's (whole body) or the gripper's lines (end-effector only);
     # either way what it found is pinned down before the tips look into what is left.
     first = "cane" if sweep_params.mode == "whole_body" else "all"
+    if resume:
+        first = "tips"
     children = [sweep("Sweep", first, 0.25), cluster("Cluster Contacts"), localize("Localize", 0.3)]
     if shadows:
         children += [

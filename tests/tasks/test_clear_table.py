@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import py_trees
 from py_trees.common import Status
 
 from tasks.clear_table import Attempts, ForEachObject
-from tasks.episode import run_episode, workcell
+from tasks.episode import Episode, run_episode, workcell
 from tasks.registry import get_task, task_names
 from worlds.scenario import SCENARIO_DIR, load_scenario
 
@@ -108,3 +109,51 @@ def test_a_retry_relocalizes_first_and_a_final_failure_ends_the_attempts() -> No
     assert retry.tries == 3
     assert retry.reasons == ["Grip", "Grip", "Where It Stands"]
     py_trees.blackboard.Blackboard.clear()
+
+
+def _final_look_after(tmp_path: Path, unexplored_m: float) -> tuple[Episode, dict]:
+    """The final look alone, after a first look whose map left only a disc around the can unexplored.
+
+    The test reads the can's true place to make that map; the look itself never does.
+    """
+    from skills.calibrate import CalibrateSkin
+    from skills.coverage import CoverageMap
+    from skills.sweep_plan import SweepParams
+    from tasks.clear_table import FINAL_KEYS, KEYS, explore_subtree
+    from tasks.params import skill_params
+    from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
+
+    scn = scenario(
+        tmp_path,
+        ["{name: can, shape: cylinder, radius: 0.035, height: 0.2, mass: 0.3}"],
+        task="clear_table",
+        region=(0.55, 0.95, -0.2, 0.2),
+    )
+    episode = started(scn)
+    cell = workcell(scn)
+    can = np.array(episode.judge.world.objects[0].initial_position[:2])
+    first = CoverageMap(cell, skill_params(scn, "sweep", SweepParams))
+    first.covered[:] = np.hypot(first.x - can[0], first.y - can[1]) > unexplored_m
+    look = explore_subtree(scn, cell, FINAL_KEYS["hypotheses_key"], final=True)
+    root = py_trees.composites.Sequence(
+        "Test", memory=True, children=[Put(KEYS["coverage_key"], first), CalibrateSkin(), look]
+    )
+    assert run_until_done(with_tree(episode, root), 200.0) == Status.SUCCESS
+    storage = py_trees.blackboard.Blackboard.storage
+    return episode, {
+        "hypotheses": storage.get(FINAL_KEYS["hypotheses_key"]) or [],
+        "phases": storage.get("/clear_table/final_phases") or {},
+        "can": can,
+    }
+
+
+def test_the_final_look_finds_what_the_first_left_unexplored(tmp_path: Path) -> None:
+    _, found = _final_look_after(tmp_path, unexplored_m=0.12)
+    assert len(found["hypotheses"]) == 1
+    assert np.hypot(*(np.array(found["hypotheses"][0].position) - found["can"])) < 0.01
+
+
+def test_the_final_look_does_not_sweep_again_what_the_first_covered(tmp_path: Path) -> None:
+    _, found = _final_look_after(tmp_path, unexplored_m=0.0)
+    assert found["hypotheses"] == []
+    assert found["phases"]["sweep"] < 1.0, found["phases"]

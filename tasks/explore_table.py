@@ -194,11 +194,10 @@ def explore_subtree(
         first = "tips"
     children = [sweep("Sweep", first, 0.25), cluster("Cluster Contacts"), localize("Localize", 0.3)]
     if shadows:
-        children += [
-            sweep("Shadow Sweep", "tips", 0.06),
-            cluster("Cluster New Contacts"),
-            localize("Localize New", 0.2),
-        ]
+        children.append(sweep("Shadow Sweep", "tips", 0.06))
+    # Contacts that the objects localized do not explain (one clustered in with another
+    # object's, or felt in a shadow) are clustered again and pinned down in turn.
+    children += [cluster("Cluster New Contacts"), localize("Localize New", 0.2)]
     return py_trees.composites.Sequence("Explore", memory=True, children=children)
 
 

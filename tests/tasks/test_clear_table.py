@@ -47,6 +47,10 @@ def test_the_tree_reads_like_the_task() -> None:
         assert node in names
     for node in ("Descend To Grasp", "Object Held?", "Carry To Bin", "Released?", "Retreat"):
         assert node in names
+    # The first look clusters again what its localized objects do not explain.
+    first_look = names[: names.index("Explore")]  # iterate() lists children before parents
+    assert first_look.index("Cluster New Contacts") > first_look.index("Localize")
+    assert "Localize New" in first_look
 
 
 def test_attempts_retry_and_keep_each_failing_node() -> None:

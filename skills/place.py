@@ -28,6 +28,7 @@ from skills.workcell import Workcell
 
 # The gripper's own pad (10) may brush the object it carries; the arm's pads guard the carry.
 CARRY_GUARD = GuardSpec(pads=tuple(range(10)))
+RELEASE_RISE_M = 0.02  # up off a touch the lowering stopped on, before the release is checked
 
 
 class PlaceParams(BaseModel):
@@ -196,13 +197,23 @@ class LowerIntoBin(_PlaceBehaviour):
             return f"wrist touch ({push:.1f} N)" if push > WRIST_TOUCH_N else None
 
         down = np.array([0.0, 0.0, z_release - here[2, 3]])
-        yield from self.move_line(
+        motion = yield from self.move_line(
             model, down, self.place.lower_speed_m_s, guard, width + 0.01, "lower into bin"
         )
         grip.holding = False
         open_to = min(width + self.place.open_extra_m, grasp.opening)
         yield from self.gripper(open_to, GRIP_FORCE_FLOOR, 0.16)
-        self.feedback_message = f"opened to {open_to * 100:.1f} cm"
+        # The slot is taken from here on, whatever the release check says: a next object
+        # lowered onto this one would fall off it and out of the bin.
+        placed = int(self.bb.get("placed") or 0) if self.bb.exists("placed") else 0
+        self.bb.placed = placed + 1
+        if motion.reason:
+            # Stopped on a touch (the object met the floor or another, and may have slid up
+            # against the gripper's bottom): off it, so no press on the wrist reads as weight.
+            yield from self.move_line(
+                model, np.array([0.0, 0.0, RELEASE_RISE_M]), 0.05, None, open_to + 0.005, "off the touch"
+            )
+        self.feedback_message = f"opened to {open_to * 100:.1f} cm in slot {placed}"
 
 
 class ConfirmRelease(_PlaceBehaviour):
@@ -225,8 +236,7 @@ class ConfirmRelease(_PlaceBehaviour):
             if self.robot.time - start > self.place.release_timeout_s:
                 raise StepFailedError(f"still holding: pads {np.round(forces, 1)} N, wrist {weight:.2f} N")
         placed = int(self.bb.get("placed") or 0) if self.bb.exists("placed") else 0
-        self.bb.placed = placed + 1
-        self.log.note(snap.time, "released", slot=placed)
+        self.log.note(snap.time, "released", slot=placed - 1)
         self.feedback_message = "pads at rest, no weight"
 
 

@@ -190,6 +190,10 @@ class _GraspBehaviour(RobotProcedure):
         base[2, 3] = self.workcell.table_height
         return tool_pose(self.robot.commanded_q, base)[:3, 3]
 
+    def z_safe(self) -> float:
+        """A TCP height whose fingertips pass above every object the size class allows."""
+        return self.workcell.table_height + self.workcell.max_object_height + TIPS_BELOW_TCP + 0.03
+
     def local_model(self, exclude: str):
         return collision_model(self.workcell, self.others(), self.params.hypothesis_margin_m, exclude=exclude)
 
@@ -204,6 +208,40 @@ class _GraspBehaviour(RobotProcedure):
             yield
         self.rest_grid = np.mean(grids, axis=0)
         return finger_forces(self.rest_grid)
+
+    def let_go_of_last_grip(self) -> Steps:
+        """A grip a failed attempt left closed: stop its force loop, set the object down, open.
+
+        Without this the regulator of the last grip would go on closing the fingers through
+        the next approach and descent (it finds no contact there and keeps narrowing), and
+        an object still lifted in the fingers would be dropped from the lift height.
+        """
+        assert self.robot is not None
+        grip: Grip | None = self.bb.get("grip") if self.bb.exists("grip") else None
+        if grip is None or not grip.holding:
+            return
+        grip.holding = False
+        if grip.grasp_tcp is not None and grip.lifted_m > 0.0:
+            here = self.tcp()
+            drop = here[2] - grip.grasp_tcp[2]
+            near = math.dist(here[:2], grip.grasp_tcp[:2]) < 0.015
+            if near and drop > 0.0:
+                # Still above where it stood (a lift check, or a carry that could not start):
+                # back down briskly to just above the lift height, then gently onto the table.
+                model = self.local_model(exclude=as_estimate(self.bb.target).name)
+                width = self.snap.gripper_width + 0.01
+                brisk = drop - grip.lifted_m - 0.01
+                if brisk > 0.005:
+                    yield from self.move_line(
+                        model, np.array([0.0, 0.0, -brisk]), 0.15, None, width, "set down"
+                    )
+                    drop = float(self.tcp()[2] - grip.grasp_tcp[2])
+                wrist_rest = self.snap.wrench[:3].copy()
+                down = np.array([0.0, 0.0, -(drop - 0.003)])
+                yield from self.move_line(model, down, 0.04, _wrist_guard(wrist_rest), width, "set down")
+                self.log.note(self.snap.time, "set down what the last grip held")
+        yield from self.gripper(self.snap.gripper_width + 0.02, GRIP_FORCE_FLOOR, 0.16)
+        grip.lifted_m = 0.0
 
 
 class PlanGrasp(_GraspBehaviour):
@@ -249,7 +287,7 @@ class ApproachPregrasp(_GraspBehaviour):
         width = max(grasp.opening, self.snap.gripper_width)
         # Cross the table high: objects the robot has not found (or placed wrong) may stand
         # anywhere up to the size class's height, and the fingers carry no skin.
-        z_safe = self.workcell.table_height + self.workcell.max_object_height + TIPS_BELOW_TCP + 0.03
+        z_safe = self.z_safe()
         here = tool_pose(self.robot.commanded_q, model.base_pose)
         if here[2, 3] < z_safe - 0.01:
             up = np.array([0.0, 0.0, z_safe - here[2, 3]])
@@ -317,40 +355,6 @@ class ApproachPregrasp(_GraspBehaviour):
             height_m=round(height, 3),
         )
 
-    def let_go_of_last_grip(self) -> Steps:
-        """A grip a failed attempt left closed: stop its force loop, set the object down, open.
-
-        Without this the regulator of the last grip would go on closing the fingers through
-        the next approach and descent (it finds no contact there and keeps narrowing), and
-        an object still lifted in the fingers would be dropped from the lift height.
-        """
-        assert self.robot is not None
-        grip: Grip | None = self.bb.get("grip") if self.bb.exists("grip") else None
-        if grip is None or not grip.holding:
-            return
-        grip.holding = False
-        if grip.grasp_tcp is not None and grip.lifted_m > 0.0:
-            here = self.tcp()
-            drop = here[2] - grip.grasp_tcp[2]
-            near = math.dist(here[:2], grip.grasp_tcp[:2]) < 0.015
-            if near and drop > 0.0:
-                # Still above where it stood (a lift check, or a carry that could not start):
-                # back down briskly to just above the lift height, then gently onto the table.
-                model = self.local_model(exclude=as_estimate(self.bb.target).name)
-                width = self.snap.gripper_width + 0.01
-                brisk = drop - grip.lifted_m - 0.01
-                if brisk > 0.005:
-                    yield from self.move_line(
-                        model, np.array([0.0, 0.0, -brisk]), 0.15, None, width, "set down"
-                    )
-                    drop = float(self.tcp()[2] - grip.grasp_tcp[2])
-                wrist_rest = self.snap.wrench[:3].copy()
-                down = np.array([0.0, 0.0, -(drop - 0.003)])
-                yield from self.move_line(model, down, 0.04, _wrist_guard(wrist_rest), width, "set down")
-                self.log.note(self.snap.time, "set down what the last grip held")
-        yield from self.gripper(self.snap.gripper_width + 0.02, GRIP_FORCE_FLOOR, 0.16)
-        grip.lifted_m = 0.0
-
     def back_off(self, model, width: float) -> Steps:
         """Straight up until the arm is clear of every hypothesis (it may end a sweep among them)."""
         assert self.robot is not None
@@ -373,6 +377,30 @@ class ApproachPregrasp(_GraspBehaviour):
             model.remove_obstacle(hypothesis)
             self.log.note(self.snap.time, "ignored a hypothesis the arm stands in", hypothesis=hypothesis)
         raise StepFailedError("could not back off clear of the hypotheses")
+
+
+class LetGo(_GraspBehaviour):
+    """Before a retry probes the object again: let go of what the failed attempt left in the fingers.
+
+    The probes start with sideways moves; fingers still closed on the object (a closing that
+    did not settle, a lift check that failed) would drag it over. Set it down, open to the
+    planned opening and rise straight up above every object expected.
+    """
+
+    def steps(self) -> Steps:
+        assert self.robot is not None
+        yield from self.let_go_of_last_grip()
+        grasp: GraspPlan | None = self.bb.get("plan") if self.bb.exists("plan") else None
+        width = self.snap.gripper_width
+        opening = min(MAX_OPENING, max(width + 0.02, grasp.opening if grasp is not None else 0.0))
+        yield from self.gripper(opening, GRIP_FORCE_FLOOR, 0.16)
+        z_safe = self.z_safe()
+        rise = z_safe - float(self.tcp()[2])
+        if rise > 0.01:
+            bare = collision_model(self.workcell, [], 0.0)
+            up = np.array([0.0, 0.0, rise])
+            yield from self.move_line(bare, up, 0.15, self.guard(PAD_GUARD), opening, "up off the object")
+        self.feedback_message = f"open to {opening * 100:.1f} cm, above everything expected"
 
 
 class DescendToGrasp(_GraspBehaviour):
@@ -965,6 +993,7 @@ __all__ = [
     "GraspLog",
     "GraspState",
     "Grip",
+    "LetGo",
     "LiftAndCheck",
     "PlanGrasp",
     "Status",

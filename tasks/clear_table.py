@@ -26,7 +26,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from skills.calibrate import CalibrateSkin
-from skills.grasp import GraspLog, grasp_sequence
+from skills.grasp import GraspLog, LetGo, grasp_sequence
 from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate
 from skills.localize import LocalizeParams
 from skills.place import PlaceParams, place_sequence
@@ -287,7 +287,10 @@ def object_subtree(
     attempts: int,
     budget_s: float,
 ) -> tuple[py_trees.behaviour.Behaviour, Attempts]:
-    """Approach, grasp, verify, place; a retry first localizes the object afresh; within a budget."""
+    """Approach, grasp, verify, place; a retry first lets go and localizes the object afresh.
+
+    Within a budget of robot time per object.
+    """
     pick_and_place = py_trees.composites.Sequence(
         "Pick And Place",
         memory=True,
@@ -302,7 +305,15 @@ def object_subtree(
     # A retry needs where the object stands now; one closing direction pins that down to
     # about 2 mm (three take 10 s more for the footprint, known already).
     once = localize.model_copy(update={"directions": 1})
-    relocalize = OnRetry("On Retry", relocalize_subtree(workcell, once, keys), retry)
+    again = py_trees.composites.Sequence(
+        "Retry",
+        memory=True,
+        children=[
+            LetGo("Let Go", workcell, grasp, **_only(keys, GRASP_KEYS)),
+            relocalize_subtree(workcell, once, keys),
+        ],
+    )
+    relocalize = OnRetry("On Retry", again, retry)
     attempt.add_children([relocalize, pick_and_place])
     return SimTimeout("Object Budget", retry, duration_s=budget_s), retry
 

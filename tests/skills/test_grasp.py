@@ -236,6 +236,50 @@ def test_a_retry_lets_go_of_the_last_grip_first(tmp_path: Path) -> None:
     assert out.lifted_m > 0.025
 
 
+class _Note(py_trees.behaviour.Behaviour):
+    """Note the TCP height and the finger opening when ticked (a test's probe of the robot)."""
+
+    def __init__(self, into: dict) -> None:
+        super().__init__("Note")
+        self.into = into
+
+    def setup(self, **kwargs) -> None:
+        self.robot = kwargs["robot"]
+
+    def update(self) -> Status:
+        from robots.kinematics import tool_pose
+
+        self.into["tcp_z"] = float(tool_pose(self.robot.commanded_q)[2, 3])
+        self.into["width"] = float(self.robot.sense().gripper_width)
+        return Status.SUCCESS
+
+
+def test_letting_go_before_a_retry_leaves_the_object_standing_and_the_fingers_open_above(
+    tmp_path: Path,
+) -> None:
+    """Fingers closed on the can (an attempt that failed after the closing): Let Go opens and
+    rises above every object expected without moving the can, so the probes that follow cannot
+    drag it over."""
+    from skills.grasp import ApproachPregrasp, CloseHaptic, DescendToGrasp, LetGo, PlanGrasp
+
+    noted: dict = {}
+
+    def closed_then_let_go(cell):
+        params = GraspParams(haptic_feedback=True)
+        steps = [PlanGrasp, ApproachPregrasp, DescendToGrasp, CloseHaptic, LetGo]
+        children = [kind(kind.__name__, cell, params) for kind in steps]
+        noted["tallest"] = cell.max_object_height
+        return py_trees.composites.Sequence("Let Go", memory=True, children=[*children, _Note(noted)])
+
+    out = run_skills(one_object_scenario(tmp_path, CAN), closed_then_let_go)
+    assert out.status == Status.SUCCESS, out.reason
+    assert "grip settled" in [e["event"] for e in out.events]
+    can = out.verdict["objects"][0]
+    assert not can["toppled"] and can["max_moved_m"] < 0.01
+    # The robot's base stands on the table: TCP heights in its frame are heights above the table.
+    assert noted["tcp_z"] > noted["tallest"] and noted["width"] > 0.07 + 0.015
+
+
 def test_a_fingertip_landing_on_the_top_is_relieved_and_recentred(tmp_path: Path) -> None:
     """An estimate 3 cm off along the closing axis: a fingertip lands on the can's rim. The
     haptic descent lets go of the press at once, moves by half the opening towards that

@@ -99,6 +99,8 @@ class GraspLog:
     attempts: int = 0
     held: int = 0
     events: list[dict[str, Any]] = field(default_factory=list)
+    # (hypotheses key, name) of each object released into the bin: no obstacle on the table any more.
+    binned: set[tuple[str, str]] = field(default_factory=set)
 
     def note(self, time: float, what: str, **details: Any) -> None:
         self.events.append({"time_s": round(time, 3), "event": what, **details})
@@ -157,6 +159,7 @@ class _GraspBehaviour(RobotProcedure):
         self.params = params
         self.bb.register_key("target", Access.WRITE, remap_to=target_key)
         self.bb.register_key("hypotheses", Access.READ, remap_to=hypotheses_key)
+        self.hypotheses_key = hypotheses_key
         self.bb.register_key("plan", Access.WRITE, remap_to=plan_key)
         self.bb.register_key("grip", Access.WRITE, remap_to=grip_key)
         self.bb.register_key("log", Access.WRITE, remap_to=log_key)
@@ -180,8 +183,10 @@ class _GraspBehaviour(RobotProcedure):
         return self.bb.log
 
     def others(self) -> list[ObjectEstimate]:
+        """The hypotheses still standing on the table (those put in the bin are no obstacles)."""
         hypotheses = self.bb.get("hypotheses") if self.bb.exists("hypotheses") else []
-        return [as_estimate(h, f"h{i}") for i, h in enumerate(hypotheses or [])]
+        estimates = [as_estimate(h, f"h{i}") for i, h in enumerate(hypotheses or [])]
+        return [e for e in estimates if (self.hypotheses_key, e.name) not in self.log.binned]
 
     def tcp(self) -> np.ndarray:
         """Where the TCP is commanded to be (m, world)."""
@@ -221,27 +226,43 @@ class _GraspBehaviour(RobotProcedure):
         if grip is None or not grip.holding:
             return
         grip.holding = False
-        if grip.grasp_tcp is not None and grip.lifted_m > 0.0:
-            here = self.tcp()
-            drop = here[2] - grip.grasp_tcp[2]
-            near = math.dist(here[:2], grip.grasp_tcp[:2]) < 0.015
-            if near and drop > 0.0:
-                # Still above where it stood (a lift check, or a carry that could not start):
-                # back down briskly to just above the lift height, then gently onto the table.
-                model = self.local_model(exclude=as_estimate(self.bb.target).name)
-                width = self.snap.gripper_width + 0.01
-                brisk = drop - grip.lifted_m - 0.01
-                if brisk > 0.005:
-                    yield from self.move_line(
-                        model, np.array([0.0, 0.0, -brisk]), 0.15, None, width, "set down"
-                    )
-                    drop = float(self.tcp()[2] - grip.grasp_tcp[2])
-                wrist_rest = self.snap.wrench[:3].copy()
-                down = np.array([0.0, 0.0, -(drop - 0.003)])
-                yield from self.move_line(model, down, 0.04, _wrist_guard(wrist_rest), width, "set down")
-                self.log.note(self.snap.time, "set down what the last grip held")
+        if grip.grasp_tcp is not None and grip.lifted_m > 0.0 and self.tcp()[2] > grip.grasp_tcp[2]:
+            yield from self._set_down(grip)
         yield from self.gripper(self.snap.gripper_width + 0.02, GRIP_FORCE_FLOOR, 0.16)
         grip.lifted_m = 0.0
+
+    def _set_down(self, grip: Grip) -> Steps:
+        """Lower what the grip holds until its bottom meets the table (or a touch stops it).
+
+        Above where it stood (a lift check, a carry that could not start) the way down is the
+        way it came up: briskly to just above the lift height, then gently. Elsewhere (a carry
+        stopped on the way) something may stand below: the whole way down is wrist-guarded,
+        and with no free straight way down it is let go of where it is.
+        """
+        assert grip.grasp_tcp is not None
+        here = self.tcp()
+        drop = float(here[2] - grip.grasp_tcp[2])
+        near = math.dist(here[:2], grip.grasp_tcp[:2]) < 0.015
+        model = self.local_model(exclude=as_estimate(self.bb.target).name)
+        width = self.snap.gripper_width + 0.01
+        try:
+            brisk = drop - grip.lifted_m - 0.01
+            if brisk > 0.005:
+                guard = None if near else _wrist_guard(self.snap.wrench[:3].copy())
+                motion = yield from self.move_line(
+                    model, np.array([0.0, 0.0, -brisk]), 0.15, guard, width, "set down"
+                )
+                if motion.reason:
+                    self.log.note(self.snap.time, "set down on something", reason=motion.reason)
+                    return
+                drop = float(self.tcp()[2] - grip.grasp_tcp[2])
+            wrist_rest = self.snap.wrench[:3].copy()
+            down = np.array([0.0, 0.0, -(drop - 0.003)])
+            yield from self.move_line(model, down, 0.04, _wrist_guard(wrist_rest), width, "set down")
+        except StepFailedError as exc:
+            self.log.note(self.snap.time, "no free way down to set it down", reason=str(exc))
+            return
+        self.log.note(self.snap.time, "set down what the last grip held")
 
 
 class PlanGrasp(_GraspBehaviour):

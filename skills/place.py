@@ -28,6 +28,8 @@ from skills.workcell import Workcell
 
 # The gripper's own pad (10) may brush the object it carries; the arm's pads guard the carry.
 CARRY_GUARD = GuardSpec(pads=tuple(range(10)))
+CARRY_RESUMES = 2  # a carry a pad blip stopped goes on from where it stands, this many times
+BLIP_WAIT_S = 0.2  # standing still this long, a touch that is not there any more was a blip
 RELEASE_RISE_M = 0.02  # up off a touch the lowering stopped on, before the release is checked
 
 
@@ -133,29 +135,45 @@ class CarryToBin(_PlaceBehaviour):
         branches = [q for q in ik(above, q_ref, base=model.base_pose) if model.is_valid(q, width)]
         if not branches:
             raise StepFailedError("no free arm pose above the bin")
-        result = plan_joints(
-            model,
-            self.robot.commanded_q,
-            branches[0],
-            time_budget_s=self.place.planning_time_s,
-            seed=0,
-            gripper_width=width,
-        )
-        if not result.ok:
-            raise StepFailedError(f"no path to the bin: {result.reason}")
-        path = _raise_dips(result.path, z_carry - 0.02, model.base_pose)
-        motion = yield from self.move_joints(
-            path[1:], self.place.carry_speed, self.guard(CARRY_GUARD), self.place.carry_smoothness
-        )
-        if motion.reason:
-            raise StepFailedError(f"touched on the way: {motion.reason}")
+        for attempt in range(CARRY_RESUMES + 1):
+            result = plan_joints(
+                model,
+                self.robot.commanded_q,
+                branches[0],
+                time_budget_s=self.place.planning_time_s,
+                seed=0,
+                gripper_width=width,
+            )
+            if not result.ok:
+                raise StepFailedError(f"no path to the bin: {result.reason}")
+            path = _raise_dips(result.path, z_carry - 0.02, model.base_pose)
+            guard = self.guard(CARRY_GUARD)
+            motion = yield from self.move_joints(
+                path[1:], self.place.carry_speed, guard, self.place.carry_smoothness
+            )
+            if not motion.reason:
+                break
+            # Stopped on a pad: a touch that is gone once the arm stands still was a blip of
+            # the pad's reading (nothing pressed it); with the object still held, carry on.
+            yield from self.wait(BLIP_WAIT_S)
+            assert guard is not None
+            if attempt == CARRY_RESUMES or guard(self.snap) is not None or not self._still_held():
+                raise StepFailedError(f"touched on the way: {motion.reason}")
+            self.log.note(self.snap.time, "carry resumed after a blip", reason=motion.reason)
+        grip: Grip = self.bb.grip
+        if not self._still_held():
+            raise StepFailedError(
+                "dropped on the way: " + ("the pads feel nothing" if grip.haptic else "the fingers closed")
+            )
+        self.feedback_message = f"above bin slot {index}"
+
+    def _still_held(self) -> bool:
+        """Haptic: a finger pad feels the object; blind: the fingers have not closed on nothing."""
         snap = self.snap
         grip: Grip = self.bb.grip
-        if grip.haptic and float(finger_forces(snap.taxels, grip.rest).max()) < self.params.touch_n:
-            raise StepFailedError("dropped on the way: the pads feel nothing")
-        if not grip.haptic and snap.gripper_width < 0.004:
-            raise StepFailedError("dropped on the way: the fingers closed")
-        self.feedback_message = f"above bin slot {index}"
+        if grip.haptic:
+            return float(finger_forces(snap.taxels, grip.rest).max()) >= self.params.touch_n
+        return snap.gripper_width >= 0.004
 
 
 def _raise_dips(path: np.ndarray, min_tcp_z: float, base: np.ndarray) -> np.ndarray:
@@ -237,6 +255,7 @@ class ConfirmRelease(_PlaceBehaviour):
                 raise StepFailedError(f"still holding: pads {np.round(forces, 1)} N, wrist {weight:.2f} N")
         placed = int(self.bb.get("placed") or 0) if self.bb.exists("placed") else 0
         self.log.note(snap.time, "released", slot=placed - 1)
+        self.log.binned.add((self.hypotheses_key, self.bb.plan.target.name))
         self.feedback_message = "pads at rest, no weight"
 
 

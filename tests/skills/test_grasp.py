@@ -62,11 +62,21 @@ class Outcome:
 
 
 def run_skills(
-    scenario_path: Path, make_tree, offset_xy=(0.0, 0.0), max_s: float = 40.0, yaw_error_deg: float = 0.0
+    scenario_path: Path,
+    make_tree,
+    offset_xy=(0.0, 0.0),
+    max_s: float = 40.0,
+    yaw_error_deg: float = 0.0,
+    setup=None,
 ) -> Outcome:
-    """Calibrate, then run the tree on the object's estimate (the truth moved by offset_xy, turned)."""
+    """Calibrate, then run the tree on the object's estimate (the truth moved by offset_xy, turned).
+
+    `setup(episode)`, if given, runs before the first tick (a test's hook into the simulation).
+    """
     scenario = load_scenario(scenario_path, tasks=task_names())
     episode = start_episode(scenario, 1)
+    if setup is not None:
+        setup(episode)
     try:
         cell = workcell(scenario)
         obj = episode.judge.world.objects[0]

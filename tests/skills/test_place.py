@@ -44,3 +44,66 @@ def test_bin_slots_spread_along_the_longer_side_middle_first() -> None:
     assert {round(s[0], 3) for s in slots[1:3]} == {round(-0.1 - 0.115, 3), round(-0.1 + 0.115, 3)}
     assert all(s[1] == 0.8 for s in slots)
     assert slots[3] == slots[0]
+
+
+def _pick_and_place(cell):
+    params = GraspParams(haptic_feedback=True)
+    return py_trees.composites.Sequence(
+        "Pick And Place",
+        memory=True,
+        children=[grasp_sequence(cell, params), VerifyGrasp(), place_sequence(cell, params, PlaceParams())],
+    )
+
+
+def test_a_carry_stopped_by_a_pad_blip_carries_on(tmp_path: Path) -> None:
+    """One pad sample 8 Pa high halfway through the carry (noise, nothing pressing): the arm
+    stops, finds the pad at rest and the object held, and carries on to the bin."""
+
+    def blip_during_the_carry(episode) -> None:
+        skin = episode.robot.skin
+        real = skin._sample
+        state = {"since": None, "done": False}
+
+        def sample():
+            reading = real()
+            carry = next((b for b in episode.tree.root.iterate() if b.name == "Carry To Bin"), None)
+            if state["done"] or carry is None or carry.status != Status.RUNNING:
+                return reading
+            state["since"] = state["since"] or episode.robot.time
+            if episode.robot.time - state["since"] < 2.5:  # past the lift, in the guarded move
+                return reading
+            state["done"] = True
+            bumped = reading.copy()
+            bumped[3] += 8.0
+            bumped.setflags(write=False)
+            return bumped
+
+        skin._sample = sample
+
+    out = run_skills(one_object_scenario(tmp_path, CAN), _pick_and_place, setup=blip_during_the_carry)
+    assert out.status == Status.SUCCESS, out.reason
+    assert "carry resumed after a blip" in [e["event"] for e in out.events]
+    assert out.verdict["objects"][0]["in_bin"]
+
+
+def test_an_object_in_the_bin_is_no_obstacle_any_more(tmp_path: Path) -> None:
+    from skills.grasp import _GraspBehaviour
+
+    seen: dict = {}
+
+    class Obstacles(_GraspBehaviour):
+        def steps(self):
+            seen["before" if "before" not in seen else "after"] = [e.name for e in self.others()]
+            return
+            yield
+
+    def make(cell):
+        tree = _pick_and_place(cell)
+        tree.children.insert(0, Obstacles("Before", cell, GraspParams()))
+        tree.children[0].parent = tree
+        tree.add_child(Obstacles("After", cell, GraspParams()))
+        return tree
+
+    out = run_skills(one_object_scenario(tmp_path, CAN), make)
+    assert out.status == Status.SUCCESS, out.reason
+    assert seen == {"before": ["can"], "after": []}

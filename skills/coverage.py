@@ -23,6 +23,7 @@ from skills.sweep_plan import ArmShape, SweepParams, footprint, heading
 from skills.workcell import Workcell
 
 FREE_MARGIN_M = 0.015  # stopping overshoot and pad compression: a touched object's centre may be this near
+PASS_OVERHEAD_S = 5.0  # a pass's move over, landing and rise, about
 SPLIT_RAD = 0.12  # unexplored cells further apart than this in angle get separate passes
 
 
@@ -170,6 +171,20 @@ class CoverageMap:
             footprint(shape, max_height, 0.0, self.pads, inset=False), heading(pan), points, distance
         )
 
+    def landing_free(self, shape: ArmShape, pan: float, max_height: float, reach_m: float) -> bool:
+        """Whether the sweeps have shown the ground under the shape lowered at `pan` free.
+
+        Every possible object centre within `reach_m` (the size class's largest half-extent) of
+        a pad that ends below the tallest top must be covered; ground outside the region holds
+        no object. There the arm may come down briskly: nothing can stand under it.
+        """
+        fp = footprint(shape, max_height, reach_m, self.pads, inset=False)
+        angle = fp.phi + heading(pan)
+        discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
+        cells = np.stack([self.x, self.y], axis=1)
+        near = np.linalg.norm(cells[:, None, :] - discs[None, :, :], axis=2) <= fp.width[None, :]
+        return bool(np.all(self.covered[near.any(axis=1)]))
+
     @staticmethod
     def _clear(fp, head: float, points: np.ndarray, distance: float) -> bool:
         angle = fp.phi + head
@@ -234,9 +249,14 @@ class CoverageMap:
     def fraction_covered(self) -> float:
         return float(np.mean(self.covered | self.explained)) if len(self.covered) else 1.0
 
-    def next_pass(self, shapes: list[ArmShape], arm_heading: float) -> PassPlan | None:
-        """The tip pass over the largest unexplored stretch a shape can still try, or None."""
+    def next_pass(self, shapes: list[ArmShape], arm_heading: float, by_rate: bool = False) -> PassPlan | None:
+        """The pass over the largest unexplored stretch a shape can still try, or None.
+
+        `by_rate`: the most cells per second of sweeping instead (shapes of different reach
+        compete: a cane pass covers every radius but its far end sweeps a longer way).
+        """
         best: PassPlan | None = None
+        best_score = -math.inf
         for shape in shapes:
             tried = self.tried.setdefault(shape.name, np.zeros(len(self.r), dtype=bool))
             ok, half = self._reach(shape)
@@ -260,9 +280,16 @@ class CoverageMap:
                 if abs(arm_heading - b) < abs(arm_heading - a):
                     a, b = b, a
                 plan = PassPlan(shape, a, b, cells, needed[group])
-                if best is None or plan.n_cells > best.n_cells:
-                    best = plan
+                score = plan.n_cells / self._pass_seconds(plan, fp) if by_rate else plan.n_cells
+                if score > best_score:
+                    best, best_score = plan, score
         return best
+
+    def _pass_seconds(self, plan: PassPlan, fp) -> float:
+        """About how long a pass takes: its landing and rise, and its outermost pad's way."""
+        outer = float(np.max(fp.rho + fp.width)) if len(fp.rho) else 1.0
+        sweep = abs(plan.heading_to - plan.heading_from) * outer / self.params.speed_m_s
+        return PASS_OVERHEAD_S + sweep
 
     def mark_tried(self, plan: PassPlan) -> None:
         self.tried.setdefault(plan.shape.name, np.zeros(len(self.r), dtype=bool))[plan.cells] = True

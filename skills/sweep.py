@@ -54,6 +54,8 @@ from skills.workcell import Workcell
 MAX_STEPS = 600  # a safety net: no sweep needs this many motions
 RAMP_SCALE = 0.5  # slow moves still accelerate at half the arm's limits
 STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straight up
+FREE_SEEK_RAD = math.radians(12.0)  # a pass may start this much further out to land quickly
+LANDING_REACH_M = 0.085  # an object of the size class (12 cm across) reaches this far from its centre
 
 Step = tuple[str, np.ndarray, float, bool]  # (what, joint target, speed scale, guarded)
 
@@ -153,7 +155,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         calibration_key: str = "/skin/calibration",
         pads: tuple[int, ...] = tuple(range(11)),
         coverage_key: str | None = None,
-        phase: Literal["all", "cane", "tips"] = "all",
+        phase: Literal["all", "cane", "tips", "gaps"] = "all",
         hypotheses_key: str | None = None,
     ) -> None:
         super().__init__(name)
@@ -191,7 +193,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
 
     def initialise(self) -> None:
         assert self._robot is not None, "setup(robot=...) first"
-        resume = self.phase == "tips"  # the shadows of an earlier cane phase: go on from it
+        resume = self.phase in ("tips", "gaps")  # the shadows of an earlier cane phase: go on from it
         if not resume or not self.bb.exists("contacts") or self.bb.get("contacts") is None:
             self.bb.contacts = []
         known = (
@@ -213,19 +215,25 @@ class SweepTable(py_trees.behaviour.Behaviour):
     def _plan(self) -> Iterator[Step]:
         p = self.params
         passes = []
-        if p.mode == "whole_body" and self.phase != "tips":
+        if p.mode == "whole_body" and self.phase not in ("tips", "gaps"):
             passes = [(arc.shape, arc.pan_from, arc.pan_to) for arc in plan_arcs(self.workcell, p)]
         for k, (shape, a, b) in enumerate(passes):
             self._label = f"cane {k}"
             yield from self._pass(shape, a, b, outside_ends=True)
-        tips = tip_shapes(p)
+        shapes = tip_shapes(p)
+        if self.phase == "gaps":
+            # Nothing found stands on the table any more: the cane itself may sweep the gaps
+            # it left, every reach in one pass, where tips would take one pass per reach.
+            shapes = [arc.shape for arc in plan_arcs(self.workcell, p)] + shapes
         assert self.coverage is not None
         for k in range(p.max_tip_passes if self.phase != "cane" else 0):
-            plan = self.coverage.next_pass(tips, heading(float(self._robot_q()[0])))
+            plan = self.coverage.next_pass(
+                shapes, heading(float(self._robot_q()[0])), by_rate=self.phase == "gaps"
+            )
             if plan is None:
                 break
             self.coverage.mark_tried(plan)
-            self._label = f"tip {k} ({plan.shape.a:.2f} m)"
+            self._label = f"{plan.shape.name} (pass {k})"
             for a, b in self.coverage.safe_intervals(
                 plan.shape,
                 plan.heading_from,
@@ -255,7 +263,12 @@ class SweepTable(py_trees.behaviour.Behaviour):
         # Start on free ground: back away from the stretch if known objects lie under the start.
         direction = math.copysign(1.0, b - a)
         landed = yield from self._land(
-            shape, a, -direction, a - direction * math.radians(40.0), check=not outside_ends
+            shape,
+            a,
+            -direction,
+            a - direction * math.radians(40.0),
+            check=not outside_ends,
+            seek_free=FREE_SEEK_RAD,
         )
         if landed is None:
             return
@@ -288,20 +301,35 @@ class SweepTable(py_trees.behaviour.Behaviour):
             todo.append((float(self._robot_q()[0]), end, True))  # on from here, the arm is low
 
     def _land(
-        self, shape: ArmShape, pan: float, direction: float, limit: float, check: bool = True
+        self,
+        shape: ArmShape,
+        pan: float,
+        direction: float,
+        limit: float,
+        check: bool = True,
+        seek_free: float = 0.0,
     ) -> Iterator[Step]:
         """Hover over `pan` and lower into the shape, guarded; returns the pan landed at, or None.
 
         Where the lowering lands on something, the landing moves on in `direction` far enough
-        to carry the touching pads past it, up to `limit`.
+        to carry the touching pads past it, up to `limit`. `seek_free`: up to this far on in
+        `direction`, a landing on ground the sweeps showed free (quick) is preferred to one
+        where an object might stand (slow: a few degrees more sweep cost less than that).
         """
         p = self.params
         assert self.coverage is not None
         step = math.radians(2.0)
         occupied = self._occupied()
+        tallest = self.workcell.max_object_height
+        if check and seek_free > 0.0:
+            for k in range(int(seek_free / step) + 1):
+                candidate = pan + direction * k * step
+                if self.coverage.landing_free(shape, candidate, tallest, LANDING_REACH_M):
+                    pan = candidate
+                    break
         while (limit - pan) * direction > -1e-9:
             if check and not self.coverage.landing_clear(
-                shape, pan, occupied, p.landing_clearance_m, self.workcell.max_object_height
+                shape, pan, occupied, p.landing_clearance_m, tallest
             ):
                 pan += direction * step  # felt objects would be under the arm here: further on
                 continue
@@ -309,8 +337,10 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 return None
             low = shape.pose(pan)
             here = self._robot_q()
-            # Outside the region (an arc's start) nothing can stand under the arm: briskly.
-            speed = p.lower_speed_m_s if check else p.free_lower_speed_m_s
+            # Outside the region (an arc's start), or over ground the sweeps passed freely,
+            # nothing can stand under the arm: briskly.
+            free = not check or self.coverage.landing_free(shape, pan, tallest, LANDING_REACH_M)
+            speed = p.free_lower_speed_m_s if free else p.lower_speed_m_s
             yield f"{self._label}: lower", low, speed_scale(here, low, speed), True
             self._low = True
             if not self._touched:

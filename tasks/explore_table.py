@@ -134,7 +134,8 @@ def explore_subtree(
     `shadows` False stops after the first sweep's hypotheses are localized (clear_table
     looks again once the objects found are gone, and nothing shadows the rest any more).
     `resume` True: a look that goes on from an earlier one's coverage map (under
-    `coverage_key`): only the shadow passes over what that look left unexplored.
+    `coverage_key`) once the objects it found are gone: only passes (of the cane, or its
+    tips) over what that look left unexplored.
     """
     k = dict(KEYS if keys is None else keys)
     if hypotheses_key is not None:
@@ -191,7 +192,7 @@ def explore_subtree(
     # either way what it found is pinned down before the tips look into what is left.
     first = "cane" if sweep_params.mode == "whole_body" else "all"
     if resume:
-        first = "tips"
+        first = "gaps" if sweep_params.mode == "whole_body" else "tips"
     children = [sweep("Sweep", first, 0.25), cluster("Cluster Contacts"), localize("Localize", 0.3)]
     if shadows:
         children.append(sweep("Shadow Sweep", "tips", 0.06))

@@ -87,3 +87,31 @@ def scenario_stub():
     from worlds.scenario import Scenario
 
     return Scenario.model_validate({"name": "stub", "task": "skin_check"})
+
+
+def test_a_landing_is_quick_only_where_the_sweeps_showed_the_ground_free():
+    wc = workcell(scenario_stub())
+    cov = CoverageMap(wc, SweepParams())
+    cane = ArmShape("cane", 0.105, 0.095)
+    tallest = wc.max_object_height
+    cov.covered[:] = True
+    assert cov.landing_free(cane, pan_for(0.0), tallest, 0.085)
+    cov.covered[(np.abs(cov.phi - 0.05) < 0.02) & (np.abs(cov.r - 0.7) < 0.02)] = False  # a gap
+    assert not cov.landing_free(cane, pan_for(0.0), tallest, 0.085)  # within an object's reach
+    assert cov.landing_free(cane, pan_for(-0.7), tallest, 0.085)  # well beside it, both ways
+    assert cov.landing_free(cane, pan_for(0.5), tallest, 0.085)
+    cov.covered[:] = False
+    outside = heading(pan_for(math.pi / 2))  # the arm over the table's side, outside the region
+    assert cov.landing_free(cane, pan_for(outside), tallest, 0.085)
+
+
+def test_gaps_at_every_reach_take_one_cane_pass_a_gap_at_one_reach_a_tip():
+    wc = workcell(scenario_stub())
+    cov = CoverageMap(wc, SweepParams())
+    shapes = [ArmShape("cane", 0.105, 0.095), *tip_shapes(SweepParams())]
+    cov.covered[:] = True
+    cov.covered[np.abs(cov.phi - 0.1) < 0.05] = False  # a shadow behind an object: every radius
+    assert cov.next_pass(shapes, 0.0, by_rate=True).shape.kind == "cane"
+    cov.covered[:] = True
+    cov.covered[(np.abs(cov.phi - 0.1) < 0.05) & (np.abs(cov.r - 0.86) < 0.04)] = False  # one reach
+    assert cov.next_pass(shapes, 0.0, by_rate=True).shape.kind == "tip"

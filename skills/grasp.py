@@ -69,6 +69,7 @@ from skills.grasp_state import (
 )
 from skills.guards import GuardSpec
 from skills.motion.cartesian import straight_line
+from skills.motion.collision import CollisionModel
 from skills.motion.planner import plan as plan_joints
 from skills.workcell import Workcell
 
@@ -418,9 +419,11 @@ class LetGo(_GraspBehaviour):
         z_safe = self.z_safe()
         rise = z_safe - float(self.tcp()[2])
         if rise > 0.01:
-            bare = collision_model(self.workcell, [], 0.0)
+            # Straight up from wherever the attempt ended, the bin too: nothing stands above the
+            # workcell, and fingers resting on a bin wall must not make the way up "in collision".
+            sky = CollisionModel([], base_z=self.workcell.table_height)
             up = np.array([0.0, 0.0, rise])
-            yield from self.move_line(bare, up, 0.15, self.guard(PAD_GUARD), opening, "up off the object")
+            yield from self.move_line(sky, up, 0.15, self.guard(PAD_GUARD), opening, "up off the object")
         self.feedback_message = f"open to {opening * 100:.1f} cm, above everything expected"
 
 

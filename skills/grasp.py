@@ -200,6 +200,10 @@ class _GraspBehaviour(RobotProcedure):
         """A TCP height whose fingertips pass above every object the size class allows."""
         return self.workcell.table_height + self.workcell.max_object_height + TIPS_BELOW_TCP + 0.03
 
+    def sky_model(self) -> CollisionModel:
+        """No obstacles: for straight moves up, where nothing stands above the workcell."""
+        return CollisionModel([], base_z=self.workcell.table_height)
+
     def local_model(self, exclude: str):
         return collision_model(self.workcell, self.others(), self.params.hypothesis_margin_m, exclude=exclude)
 
@@ -421,9 +425,10 @@ class LetGo(_GraspBehaviour):
         if rise > 0.01:
             # Straight up from wherever the attempt ended, the bin too: nothing stands above the
             # workcell, and fingers resting on a bin wall must not make the way up "in collision".
-            sky = CollisionModel([], base_z=self.workcell.table_height)
             up = np.array([0.0, 0.0, rise])
-            yield from self.move_line(sky, up, 0.15, self.guard(PAD_GUARD), opening, "up off the object")
+            yield from self.move_line(
+                self.sky_model(), up, 0.15, self.guard(PAD_GUARD), opening, "up off the object"
+            )
         self.feedback_message = f"open to {opening * 100:.1f} cm, above everything expected"
 
 

@@ -264,11 +264,13 @@ class Retreat(_PlaceBehaviour):
 
     def steps(self) -> Steps:
         assert self.robot is not None
-        model = self.carry_model()
-        here = tool_pose(self.robot.commanded_q, model.base_pose)
+        # Straight up: nothing stands above the bin, and fingers resting on a wall (the object
+        # pushed them there) must not make the way out "in collision".
+        sky = self.sky_model()
+        here = tool_pose(self.robot.commanded_q, sky.base_pose)
         up = np.array([0.0, 0.0, max(0.0, self.carry_z() - here[2, 3])])
         yield from self.move_line(
-            model, up, self.place.retreat_speed_m_s, None, self.snap.gripper_width + 0.005, "retreat"
+            sky, up, self.place.retreat_speed_m_s, None, self.snap.gripper_width + 0.005, "retreat"
         )
         self.feedback_message = "out of the bin"
 

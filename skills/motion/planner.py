@@ -229,9 +229,11 @@ def _make_planner(name: str, si: ob.SpaceInformation) -> ob.Planner:
 
 
 def _seed_ompl(seed: int) -> None:
+    """Re-seed OMPL's global RNG. Its seeds must be positive: `setSeed(0)` is ignored (it
+    logs "seed cannot be 0"), and a plan seeded 0 ran on whatever state earlier plans left."""
     level = ou.getLogLevel()
     ou.setLogLevel(ou.LOG_NONE)  # it complains that sampling already started, then re-seeds anyway
-    ou.RNG.setSeed(seed)
+    ou.RNG.setSeed(seed + 1)
     ou.setLogLevel(level)
 
 

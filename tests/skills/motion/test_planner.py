@@ -95,6 +95,16 @@ def test_deterministic_with_a_seed(walled: CollisionModel) -> None:
     assert np.array_equal(first.path, second.path)
 
 
+def test_seed_zero_repeats_whatever_was_planned_before(walled: CollisionModel) -> None:
+    """Every skill plans with seed 0: that plan must not depend on the plans made before it."""
+    a, b = _problems(walled, 1, seed=5)[0]
+    first = plan(walled, a, b, seed=0)
+    for c, d in _problems(walled, 3, seed=9):
+        plan(walled, c, d)  # unseeded plans move OMPL's random state on
+    second = plan(walled, a, b, seed=0)
+    assert first.ok and np.array_equal(first.path, second.path)
+
+
 def test_a_seeded_plan_is_the_same_on_a_slow_machine(walled: CollisionModel, monkeypatch) -> None:
     """Budgets of work, not time: a clock running 20x fast (a loaded machine) changes nothing."""
     import skills.motion.planner as planner

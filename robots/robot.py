@@ -8,7 +8,8 @@ Everything PyBullet stays inside this module.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -27,6 +28,7 @@ _ARM_KP = [0.6] * 6
 _ARM_KD = [1.0] * 6
 PROTECTIVE_RELEASE_N = 20.0  # a motion started while pressing is stopped if the force grows this much
 GRIP_LINKS = ("left_finger", "right_finger", "left_fingertip", "right_fingertip")
+_NO_POINTS = np.empty(0)  # a finger pad with no contact points
 
 
 class Trajectory(Protocol):
@@ -95,6 +97,7 @@ class Robot:
     ) -> None:
         self.config = config
         self._c = client
+        self._snapshot: Snapshot | None = None  # what sense() returns until the state changes
         self._rng = rng
         self.dt = physics_dt
         self.control_dt = control_dt
@@ -127,15 +130,19 @@ class Robot:
 
         self.time = 0.0
         self.skin = SkinModel(config.skin, rng)
+        self._no_pad_force = np.zeros(config.skin.n_pads)  # what the skin is fed while nothing touches
+        self._no_pad_force.setflags(write=False)
         self._grid = TaxelGrid(config.taxels)
         p = config.taxels
         self._taxels = np.zeros((2, p.rows, p.cols))
         self._next_taxel = 0.0
+        self._taxel_period = 1.0 / p.update_hz
         # The F/T driver reports the mean of the raw samples of the last control period.
         self._wrench_samples = np.zeros((max(1, round(control_dt / physics_dt)), 6))
         self._wrench_slot = 0
         self._ft_raw = np.zeros(6)
         self._next_ft = 0.0
+        self._ft_period = 1.0 / config.ft_update_hz
         self._tip_contacts: list[list[tuple[tuple[float, float, float], float]]] = [[], []]
         self._max_unrequested_force = 0.0
 
@@ -149,7 +156,7 @@ class Robot:
         self._worst_force = 0.0  # the largest unrequested contact force of the last step (N)
         self._protect_above = config.protective_force_n
         self._q_cmd, self._qd_cmd = q.copy(), np.zeros(6)
-        self._q, self._qd = q.copy(), np.zeros(6)
+        self._q_cmd_list = self._q_cmd.tolist()  # the same, as floats for the per-step checks
 
         self._width_cmd = 2 * rm.MAX_HALF_STROKE
         self._grip_force = config.gripper_force_n
@@ -195,11 +202,20 @@ class Robot:
 
     # -- sensing -----------------------------------------------------------------------------------
     def sense(self) -> Snapshot:
-        """Every sensor at the current instant, each at its own sampling rate."""
+        """Every sensor at the current instant, each at its own sampling rate.
+
+        Several skills and the guard read the same instant: the snapshot is built once and
+        kept until a physics step or a command changes something it holds.
+        """
+        if self._snapshot is None:
+            self._snapshot = self._take_snapshot()
+        return self._snapshot
+
+    def _take_snapshot(self) -> Snapshot:
         return Snapshot(
             time=self.time,
-            q=self._q,
-            qd=self._qd,
+            q=_frozen_array(self._q_list),
+            qd=_frozen_array(self._qd_list),
             pad_pressure=self.skin.pressure,
             taxels=self._taxels,
             wrench=self._wrench_samples.mean(axis=0),
@@ -219,6 +235,7 @@ class Robot:
         self._arm_sent = False
         self._protect_above = max(self.config.protective_force_n, self._worst_force + PROTECTIVE_RELEASE_N)
         self._motion = MotionStatus(MotionState.MOVING, motion_id=self._motion.motion_id + 1)
+        self._snapshot = None
         return self._motion.motion_id
 
     def stop(self, reason: str = "stopped") -> None:
@@ -236,6 +253,7 @@ class Robot:
             self._grip_speed = float(np.clip(speed, 0.01, 0.16))
         self._width_history.clear()
         self._gripper_sent = False
+        self._snapshot = None
 
     @property
     def commanded_q(self) -> np.ndarray:
@@ -247,6 +265,7 @@ class Robot:
         """Once per control period: check the active guard on a fresh reading."""
         self._width_history.append(self._width)
         del self._width_history[:-4]
+        self._snapshot = None
         if self._motion.state is MotionState.MOVING and self._guard is not None:
             reason = self._guard(self.sense())
             if reason:
@@ -259,11 +278,12 @@ class Robot:
         if not (holding and self._arm_sent):
             q, qd = self._trajectory.sample(t)
             self._q_cmd, self._qd_cmd = np.asarray(q, float), np.asarray(qd, float)
+            self._q_cmd_list = self._q_cmd.tolist()
             self._set_arm(
                 self.id,
                 self._arm,
                 pb.POSITION_CONTROL,
-                targetPositions=self._q_cmd.tolist(),
+                targetPositions=self._q_cmd_list,
                 targetVelocities=self._qd_cmd.tolist(),
                 forces=_ARM_FORCES,
                 positionGains=_ARM_KP,
@@ -294,7 +314,21 @@ class Robot:
         """Read the physics after a step: joints, contact forces, and every sensor's model."""
         self.time += self.dt
         self._read_joints()
-        pad_force = np.zeros(self.config.skin.n_pads)
+        worst, worst_link, tool_contacts = self._read_contacts()
+        self._sample_ft(tool_contacts)
+        if self.time + 1e-9 >= self._next_taxel:
+            self._sample_taxels()
+            self._next_taxel += self._taxel_period
+        self._worst_force = worst
+        if self._motion.state is MotionState.MOVING:
+            self._watch_motion(worst, worst_link)
+        self._snapshot = None
+
+    def _read_contacts(self) -> tuple[float, int, list]:
+        """One pass over the robot's contact points: the pads' forces go to the skin model and the
+        fingertips' points are kept for the taxels; returns the largest unrequested normal force,
+        its link, and the contacts distal to the F/T sensor."""
+        pad_force: list[float] | None = None  # summed in contact order, as an array would
         tips: list[list[tuple[tuple[float, float, float], float]]] = [[], []]
         tool_contacts = []
         worst, worst_link = 0.0, -1
@@ -302,6 +336,8 @@ class Robot:
             link, fn = cp[3], cp[9]
             pad = self._pad_links.get(link)
             if pad is not None:
+                if pad_force is None:
+                    pad_force = [0.0] * self.config.skin.n_pads
                 pad_force[pad] += fn
             if link in self._tool_links:
                 tool_contacts.append(cp)
@@ -309,31 +345,44 @@ class Robot:
                 tips[self._tip_links.index(link)].append((cp[5], fn))
             if fn > worst and link not in self._grip_links:
                 worst, worst_link = fn, link
-        self.skin.step(self.dt, pad_force)
+        self.skin.step(self.dt, self._no_pad_force if pad_force is None else np.array(pad_force))
         self._tip_contacts = tips
+        return worst, worst_link, tool_contacts
+
+    def _sample_ft(self, tool_contacts: list) -> None:
+        """The F/T sensor's raw sample at its rate, into the driver's window of the control period."""
         if self.time + 1e-9 >= self._next_ft:
-            self._ft_raw = self._ft_noise * self._rng.normal(0.0, 1.0, 6)
+            raw = self._ft_noise * self._rng.normal(0.0, 1.0, 6)
             if tool_contacts:
-                self._ft_raw += self._contact_wrench(tool_contacts)
-            self._next_ft += 1.0 / self.config.ft_update_hz
+                raw += self._contact_wrench(tool_contacts)
+            self._ft_raw = raw
+            self._next_ft += self._ft_period
         self._wrench_samples[self._wrench_slot] = self._ft_raw
         self._wrench_slot = (self._wrench_slot + 1) % len(self._wrench_samples)
-        if self.time + 1e-9 >= self._next_taxel:
-            self._taxels = np.stack([self._read_tip(k) for k in range(2)])
-            self._next_taxel += 1.0 / self.config.taxels.update_hz
-        if self._motion.state is MotionState.MOVING:
-            error = float(np.max(np.abs(self._q - self._q_cmd)))
-            if error > self._motion.tracking_error:
-                m = self._motion
-                self._motion = MotionStatus(m.state, m.reason, m.motion_id, error, m.stop_time)
-        self._worst_force = worst
-        if self._motion.state is MotionState.MOVING:
-            # A motion that leaves a contact is let go: it is stopped only if the force grows
-            # again; the limit ratchets down to the protective force as the contact eases.
-            self._protect_above = max(
-                self.config.protective_force_n, min(self._protect_above, worst + PROTECTIVE_RELEASE_N)
-            )
-        if worst > self._protect_above and self._motion.state is MotionState.MOVING:
+
+    def _sample_taxels(self) -> None:
+        """Both fingertip grids, as one new read-only array (a snapshot holds it without a copy)."""
+        if self._tip_contacts[0] or self._tip_contacts[1]:
+            taxels = np.empty_like(self._taxels)
+            for k in range(2):
+                self._read_tip(k, out=taxels[k])
+        else:
+            taxels = self._grid.read_untouched(self._rng, count=2)
+        taxels.setflags(write=False)
+        self._taxels = taxels
+
+    def _watch_motion(self, worst: float, worst_link: int) -> None:
+        """During a motion: the largest tracking error, and the protective stop."""
+        error = self._tracking_error()
+        m = self._motion
+        if error > m.tracking_error:
+            self._motion = MotionStatus(m.state, m.reason, m.motion_id, error, m.stop_time)
+        # A motion that leaves a contact is let go: it is stopped only if the force grows
+        # again; the limit ratchets down to the protective force as the contact eases.
+        self._protect_above = max(
+            self.config.protective_force_n, min(self._protect_above, worst + PROTECTIVE_RELEASE_N)
+        )
+        if worst > self._protect_above:
             self._begin_stop(
                 MotionState.PROTECTIVE_STOP,
                 f"unrequested contact force {worst:.0f} N on {self._link_name[worst_link]}",
@@ -357,24 +406,30 @@ class Robot:
         return np.concatenate([rot.T @ force, rot.T @ torque])
 
     def _read_joints(self) -> None:
-        states = self._joint_states(self.id, self._sensed_joints)
-        self._q = np.array([s[0] for s in states[:6]])
-        self._qd = np.array([s[1] for s in states[:6]])
-        if not np.all(np.isfinite(self._q)) or np.max(np.abs(self._qd)) > 50:
-            raise PhysicsError(f"arm state is not finite or absurd at t={self.time:.3f} s")
-        self._width = float(states[6][0] + states[7][0])
-        self._force_now = float(abs(states[6][3]))
+        """Joint encoders and the gripper's width and force, as plain floats.
 
-    def _read_tip(self, k: int) -> np.ndarray:
+        Numpy reductions on six values cost more than reading them: the checks run on floats,
+        and arrays are built only when a snapshot is taken.
+        """
+        states = self._joint_states(self.id, self._sensed_joints)
+        positions, velocities, _, torques = zip(*states, strict=True)
+        q, qd = positions[:6], velocities[:6]
+        if not all(map(math.isfinite, q)) or _max_abs(qd) > 50:
+            raise PhysicsError(f"arm state is not finite or absurd at t={self.time:.3f} s")
+        self._q_list, self._qd_list = q, qd
+        self._width = float(positions[6] + positions[7])
+        self._force_now = float(abs(torques[6]))
+
+    def _read_tip(self, k: int, out: np.ndarray | None = None) -> np.ndarray:
         contacts = self._tip_contacts[k]
         if not contacts:
-            return self._grid.read(np.empty(0), np.empty(0), np.empty(0), self._rng)
+            return self._grid.read(_NO_POINTS, _NO_POINTS, _NO_POINTS, self._rng, out)
         state = self._c.getLinkState(self.id, self._tip_links[k])
         rot = np.array(self._c.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         local = (np.array([c[0] for c in contacts]) - np.array(state[4])) @ rot
         fn = np.array([c[1] for c in contacts])
         # Pad frame: z runs along the finger towards its tip, x across; row 0 nearest the body.
-        return self._grid.read(local[:, 2], local[:, 0], fn, self._rng)
+        return self._grid.read(local[:, 2], local[:, 0], fn, self._rng, out)
 
     def _grip_detected(self) -> bool:
         h = self._width_history
@@ -392,12 +447,39 @@ class Robot:
         self._motion = MotionStatus(
             state, reason, self._motion.motion_id, self._motion.tracking_error, stop_time=self.time
         )
+        self._snapshot = None
 
     def _finish(self, state: MotionState) -> None:
         self._trajectory = _Hold(self._q_cmd)
         self._arm_sent = False
         self._guard = None
         self._motion = MotionStatus(state, "", self._motion.motion_id, self._motion.tracking_error, self.time)
+        self._snapshot = None
 
     def tracking_error(self) -> float:
-        return float(np.max(np.abs(self._q - self._q_cmd)))
+        return self._tracking_error()
+
+    def _tracking_error(self) -> float:
+        """The largest joint tracking error now (rad); `np.max(np.abs(q - q_cmd))` on plain floats."""
+        return _max_abs([a - b for a, b in zip(self._q_list, self._q_cmd_list, strict=True)])
+
+
+def _max_abs(values: Sequence[float]) -> float:
+    """`float(np.max(np.abs(values)))` for a few floats, without numpy's per-call cost.
+
+    A NaN anywhere makes the result NaN, as numpy's maximum does (Python's `max` would
+    depend on where the NaN sits).
+    """
+    largest = abs(values[0])
+    for v in values:
+        a = abs(v)
+        if a > largest or a != a:
+            largest = a
+    return largest
+
+
+def _frozen_array(values: Sequence[float]) -> np.ndarray:
+    """A new read-only array: a snapshot can hold it without copying."""
+    a = np.array(values)
+    a.setflags(write=False)
+    return a

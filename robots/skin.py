@@ -39,6 +39,8 @@ class SkinModel:
         self._force = np.zeros(params.n_pads)  # lagged force (N)
         self._time = 0.0
         self._next_sample = 0.0
+        self._period = 1.0 / params.update_hz
+        self._alpha_dt, self._alpha = None, 1.0
         self.pressure = self._sample()
 
     def _sample(self) -> np.ndarray:
@@ -50,12 +52,14 @@ class SkinModel:
 
     def step(self, dt: float, contact_force: np.ndarray) -> None:
         """Advance by one physics step with the summed normal force per pad (N)."""
-        alpha = dt / (self.params.lag_s + dt) if self.params.lag_s > 0 else 1.0
-        self._force += alpha * (contact_force - self._force)
+        if dt != self._alpha_dt:  # the lag's factor, worked out once for the physics step
+            self._alpha_dt = dt
+            self._alpha = dt / (self.params.lag_s + dt) if self.params.lag_s > 0 else 1.0
+        self._force += self._alpha * (contact_force - self._force)
         self._time += dt
         if self._time + 1e-9 >= self._next_sample:
             self.pressure = self._sample()
-            self._next_sample += 1.0 / self.params.update_hz
+            self._next_sample += self._period
 
     def true_baseline(self) -> np.ndarray:
         """The pads' current rest pressure (for tests of the model only)."""

@@ -28,6 +28,9 @@ class MotionStatus:
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
+    """A read-only float array with these values; one that already is (and owns its data) is kept."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and not a.flags.writeable and a.base is None:
+        return a  # the robot hands over fresh read-only arrays: copying them would change nothing
     a = np.array(a, dtype=float)
     a.setflags(write=False)
     return a

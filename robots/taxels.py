@@ -49,9 +49,29 @@ class TaxelGrid:
         return np.einsum("n,nrc->rc", force, weights)
 
     def read(
-        self, along: np.ndarray, across: np.ndarray, force: np.ndarray, rng: np.random.Generator
+        self,
+        along: np.ndarray,
+        across: np.ndarray,
+        force: np.ndarray,
+        rng: np.random.Generator,
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
-        """The grid as the sensor reports it: spread forces plus noise, never negative."""
+        """The grid as the sensor reports it: spread forces plus noise, never negative.
+
+        `out` (rows, cols), if given, receives the grid (the robot fills both fingers' grids
+        into one array).
+        """
         p = self.params
         grid = self.spread(along, across, force) + rng.normal(0.0, p.noise_std, size=(p.rows, p.cols))
-        return np.clip(grid, 0.0, None)
+        # np.clip(grid, 0.0, None) is this maximum, after a few microseconds of dispatch.
+        return np.maximum(grid, 0.0, out=out)
+
+    def read_untouched(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """What `read` gives for `count` pads with no contact point, shape (count, rows, cols).
+
+        The same numbers as `count` calls of `read`: the generator keeps nothing between
+        draws, so one draw of count grids is those grids in a row; and the noise is added to
+        an empty grid of +0.0, which changes no value (a draw around 0.0 is never -0.0).
+        """
+        p = self.params
+        return np.maximum(rng.normal(0.0, p.noise_std, size=(count, p.rows, p.cols)), 0.0)

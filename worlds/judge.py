@@ -38,6 +38,12 @@ class Judge:
         self._robot = robot_body
         self._watch = {o.name: _Watch() for o in world.objects}
         self._fragile = [o for o in world.objects if o.break_force_n is not None]
+        self._watched = [(o, self._watch[o.name]) for o in world.objects]
+        b = world.scenario.world.bin
+        self._bin = (tuple(b.position), tuple(b.size))
+        # Bound once: BulletClient builds a new partial on every attribute access.
+        self._base_pose = self._c.getBasePositionAndOrientation
+        self._matrix = self._c.getMatrixFromQuaternion
 
     def post_step(self, time: float) -> None:
         """After every physics step: a fragile object breaks the instant it is pressed too hard."""
@@ -56,25 +62,26 @@ class Judge:
 
     def control_update(self, time: float) -> None:
         """Once per control period: how far objects were pushed, whether they fell."""
-        for obj in self.world.objects:
-            watch = self._watch[obj.name]
+        for obj, watch in self._watched:
             pos, tilt = self._pose(obj)
-            if not watch.track or np.linalg.norm(pos - watch.track[-1][1]) > TRACK_STEP_M:
+            if not watch.track or _norm(pos - watch.track[-1][1]) > TRACK_STEP_M:
                 watch.track.append((time, pos))
-            if not self._in_bin(pos):
+            in_bin = self._in_bin(pos)
+            if not in_bin:
                 moved = math.dist(pos[:2], obj.initial_position[:2])
                 watch.max_displacement = max(watch.max_displacement, moved)
-            if watch.toppled_at is None and tilt > TOPPLE_TILT_DEG and not self._in_bin(pos):
+            if watch.toppled_at is None and tilt > TOPPLE_TILT_DEG and not in_bin:
                 watch.toppled_at = time
 
     def _pose(self, obj: PlacedObject) -> tuple[np.ndarray, float]:
-        pos, orn = self._c.getBasePositionAndOrientation(obj.body)
-        up = np.array(self._c.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 2]
-        return np.array(pos), math.degrees(math.acos(float(np.clip(up[2], -1.0, 1.0))))
+        """Position, and tilt of the object's z axis from the vertical (deg)."""
+        pos, orn = self._base_pose(obj.body)
+        up_z = self._matrix(orn)[8]  # row-major 3x3: element (2, 2) is the z of the object's z axis
+        # min/max is np.clip on one float (NaN stays NaN), without numpy's dispatch.
+        return np.array(pos), math.degrees(math.acos(min(max(up_z, -1.0), 1.0)))
 
     def _in_bin(self, pos: np.ndarray) -> bool:
-        b = self.world.scenario.world.bin
-        (x, y), (sx, sy, sz) = b.position, b.size
+        (x, y), (sx, sy, sz) = self._bin
         z0 = self.world.table_height
         return bool(abs(pos[0] - x) < sx / 2 and abs(pos[1] - y) < sy / 2 and z0 < pos[2] < z0 + sz + 0.05)
 
@@ -191,6 +198,11 @@ class Judge:
         used = set(pairs.values())
         false_positives = [h["name"] for j, h in enumerate(hypotheses) if j not in used]
         return {"matches": matches, "false_positives": false_positives}
+
+
+def _norm(v: np.ndarray) -> float:
+    """`np.linalg.norm` of a 1-D float vector, computed the way it does (sqrt of v . v), minus its checks."""
+    return math.sqrt(v.dot(v))
 
 
 def _shape_errors(obj: PlacedObject, yaw: float, h: dict) -> dict:

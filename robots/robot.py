@@ -402,7 +402,7 @@ class Robot:
         # Force on the robot: the normal on B points towards A (the robot); plus both frictions.
         f = rows[:, :1] * rows[:, 1:4] + rows[:, 4:5] * rows[:, 5:8] + rows[:, 8:9] * rows[:, 9:12]
         force = f.sum(axis=0)
-        torque = np.cross(rows[:, 12:15] - origin, f).sum(axis=0)
+        torque = _cross(rows[:, 12:15] - origin, f).sum(axis=0)
         return np.concatenate([rot.T @ force, rot.T @ torque])
 
     def _read_joints(self) -> None:
@@ -476,6 +476,16 @@ def _max_abs(values: Sequence[float]) -> float:
         if a > largest or a != a:
             largest = a
     return largest
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """`np.cross` of two (n, 3) arrays: the same products and differences, without its axis
+    handling (which cost more than the products for a handful of contacts)."""
+    cross = np.empty_like(a)
+    cross[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    cross[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    cross[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return cross
 
 
 def _frozen_array(values: Sequence[float]) -> np.ndarray:

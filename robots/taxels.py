@@ -45,7 +45,10 @@ class TaxelGrid:
         weights = wr[:, :, None] * wc[:, None, :]
         totals = weights.sum(axis=(1, 2))
         inside = totals > 1e-12
-        weights[inside] /= totals[inside, None, None]
+        if inside.all():  # the usual case, without the cost of boolean indexing
+            weights /= totals[:, None, None]
+        else:
+            weights[inside] /= totals[inside, None, None]
         return np.einsum("n,nrc->rc", force, weights)
 
     def read(

@@ -21,9 +21,18 @@ def shape_pose(shape: rm.Shape) -> np.ndarray:
     return T
 
 
+_IDENTITY = np.eye(4)
+_IDENTITY.setflags(write=False)
+
+
 def _rz(angle: float) -> np.ndarray:
+    """Rotation about z by `angle` (4x4), filled into a copy of the identity: building it from
+    nested lists of numpy scalars cost more than the matrix product it feeds."""
     c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    rz = _IDENTITY.copy()
+    rz[0, 0], rz[0, 1] = c, -s
+    rz[1, 0], rz[1, 1] = s, c
+    return rz
 
 
 def link_poses(q: np.ndarray, base: np.ndarray | None = None) -> dict[str, np.ndarray]:

@@ -63,24 +63,29 @@ class Judge:
     def control_update(self, time: float) -> None:
         """Once per control period: how far objects were pushed, whether they fell."""
         for obj, watch in self._watched:
-            pos, tilt = self._pose(obj)
+            xyz, tilt = self._raw_pose(obj)  # floats: numpy costs more than this arithmetic
+            pos = np.array(xyz)
             if not watch.track or _norm(pos - watch.track[-1][1]) > TRACK_STEP_M:
                 watch.track.append((time, pos))
-            in_bin = self._in_bin(pos)
+            in_bin = self._in_bin(xyz)
             if not in_bin:
-                moved = math.dist(pos[:2], obj.initial_position[:2])
+                moved = math.dist(xyz[:2], obj.initial_position[:2])
                 watch.max_displacement = max(watch.max_displacement, moved)
             if watch.toppled_at is None and tilt > TOPPLE_TILT_DEG and not in_bin:
                 watch.toppled_at = time
 
     def _pose(self, obj: PlacedObject) -> tuple[np.ndarray, float]:
         """Position, and tilt of the object's z axis from the vertical (deg)."""
+        xyz, tilt = self._raw_pose(obj)
+        return np.array(xyz), tilt
+
+    def _raw_pose(self, obj: PlacedObject) -> tuple[tuple[float, float, float], float]:
         pos, orn = self._base_pose(obj.body)
         up_z = self._matrix(orn)[8]  # row-major 3x3: element (2, 2) is the z of the object's z axis
         # min/max is np.clip on one float (NaN stays NaN), without numpy's dispatch.
-        return np.array(pos), math.degrees(math.acos(min(max(up_z, -1.0), 1.0)))
+        return pos, math.degrees(math.acos(min(max(up_z, -1.0), 1.0)))
 
-    def _in_bin(self, pos: np.ndarray) -> bool:
+    def _in_bin(self, pos: np.ndarray | tuple[float, float, float]) -> bool:
         (x, y), (sx, sy, sz) = self._bin
         z0 = self.world.table_height
         return bool(abs(pos[0] - x) < sx / 2 and abs(pos[1] - y) < sy / 2 and z0 < pos[2] < z0 + sz + 0.05)

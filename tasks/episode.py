@@ -50,14 +50,16 @@ class Episode:
 
     def tick(self) -> Status:
         """One control period: guards, one tick, the physics up to the next period."""
-        self.robot.control_update()
-        self.judge.control_update(self.robot.time)
+        robot, judge = self.robot, self.judge
+        robot.control_update()
+        judge.control_update(robot.time)
         tick_tree(self.tree)
+        step = self.client.stepSimulation  # BulletClient builds a new partial on every lookup
         for _ in range(self.steps_per_control):
-            self.robot.pre_step()
-            self.client.stepSimulation()
-            self.robot.post_step()
-            self.judge.post_step(self.robot.time)
+            robot.pre_step()
+            step()
+            robot.post_step()
+            judge.post_step(robot.time)
         return self.tree.root.status
 
 

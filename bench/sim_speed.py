@@ -5,7 +5,8 @@ slow sweep, and steps the simulation for SECONDS simulated seconds exactly as an
 episode does (guards every control period; pads, taxels, F/T and the judge every
 physics step). The baseline, measured in the same run, steps the same world with
 bare `stepSimulation` and motor commands only: the ratio is what sensing costs.
-Prints the median of several runs; the last line is machine-readable.
+Prints the median of several runs, by wall clock and by this process's CPU time (the
+machine is shared: CPU time is the steadier figure); the last line is machine-readable.
 
     python bench/sim_speed.py [--runs 5] [--seconds 10]
 """
@@ -32,12 +33,12 @@ def _episode_with_motion(seconds: float):
     return episode, round(seconds * scenario.sim.physics_hz)
 
 
-def sensed(seconds: float) -> float:
-    """Simulated seconds per wall second, stepping like an episode (without the tree)."""
+def sensed(seconds: float) -> tuple[float, float]:
+    """Simulated seconds per wall second and per CPU second, stepping like an episode (no tree)."""
     episode, steps = _episode_with_motion(seconds)
     robot, judge, client = episode.robot, episode.judge, episode.client
     per = episode.steps_per_control
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for k in range(steps):
         if k % per == 0:
             robot.control_update()
@@ -46,22 +47,22 @@ def sensed(seconds: float) -> float:
         client.stepSimulation()
         robot.post_step()
         judge.post_step(robot.time)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     client.disconnect()
-    return seconds / wall
+    return seconds / wall, seconds / cpu
 
 
-def bare(seconds: float) -> float:
-    """The same world and motion with nothing sensed: the physics alone."""
+def bare(seconds: float) -> tuple[float, float]:
+    """The same world and motion with nothing sensed: the physics alone (wall, CPU)."""
     episode, steps = _episode_with_motion(seconds)
     robot, client = episode.robot, episode.client
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
         robot.pre_step()
         client.stepSimulation()
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     client.disconnect()
-    return seconds / wall
+    return seconds / wall, seconds / cpu
 
 
 def main() -> None:
@@ -73,15 +74,26 @@ def main() -> None:
     for run in range(args.runs):
         with_sensing.append(sensed(args.seconds))
         physics_only.append(bare(args.seconds))
+        (sw, sc), (bw, bc) = with_sensing[-1], physics_only[-1]
         print(
-            f"run {run + 1}: sensed {with_sensing[-1]:.1f}x real time, physics only {physics_only[-1]:.1f}x"
+            f"run {run + 1}: sensed {sw:.1f}x real time (CPU {sc:.1f}x),"
+            f" physics only {bw:.1f}x (CPU {bc:.1f}x)"
         )
-    rtf, base = statistics.median(with_sensing), statistics.median(physics_only)
+    rtf, base = (statistics.median(r[0] for r in runs) for runs in (with_sensing, physics_only))
+    rtf_cpu, base_cpu = (statistics.median(r[1] for r in runs) for runs in (with_sensing, physics_only))
     print(f"median over {args.runs} runs of {args.seconds:g} simulated s at 240 Hz, one core:")
     print(
         f"  all sensing on: {rtf:.1f}x real time; physics only: {base:.1f}x; sensing keeps {rtf / base:.0%}"
     )
-    print(f"rtf_median={rtf:.1f} physics_only_rtf_median={base:.1f} ratio={rtf / base:.2f}")
+    print(
+        f"  by CPU time: all sensing on {rtf_cpu:.1f}x; physics only {base_cpu:.1f}x;"
+        f" sensing keeps {rtf_cpu / base_cpu:.0%}"
+    )
+    print(
+        f"rtf_median={rtf:.1f} physics_only_rtf_median={base:.1f} ratio={rtf / base:.2f}"
+        f" cpu_rtf_median={rtf_cpu:.1f} cpu_physics_only_rtf_median={base_cpu:.1f}"
+        f" cpu_ratio={rtf_cpu / base_cpu:.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ Everything PyBullet stays inside this module.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -461,20 +462,19 @@ class Robot:
 
     def _tracking_error(self) -> float:
         """The largest joint tracking error now (rad); `np.max(np.abs(q - q_cmd))` on plain floats."""
-        return _max_abs([a - b for a, b in zip(self._q_list, self._q_cmd_list, strict=True)])
+        return _max_abs(tuple(map(operator.sub, self._q_list, self._q_cmd_list)))
 
 
 def _max_abs(values: Sequence[float]) -> float:
     """`float(np.max(np.abs(values)))` for a few floats, without numpy's per-call cost.
 
-    A NaN anywhere makes the result NaN, as numpy's maximum does (Python's `max` would
-    depend on where the NaN sits).
+    A NaN anywhere makes the result NaN, as numpy's maximum does: Python's `max` skips a NaN
+    that is not first. The sum is NaN whenever a value is (and for inf - inf, which the exact
+    test then clears), so the exact test runs only then.
     """
-    largest = abs(values[0])
-    for v in values:
-        a = abs(v)
-        if a > largest or a != a:
-            largest = a
+    largest = max(map(abs, values))
+    if math.isnan(sum(values)) and any(map(math.isnan, values)):
+        return math.nan
     return largest
 
 

@@ -1,12 +1,13 @@
 """Real-time factor of whole episodes on one core, against bare physics measured in the same run.
 
-Runs one episode (scenario, variant, seed) several times in this process and reports its
-robot time per CPU second and per wall second. The machine is shared, so CPU time is the
-steadier figure. The baseline, measured between the episodes, is bench/sim_speed.py's bare
-`stepSimulation` of the default world: the ratio says how much of the physics' own speed an
-episode keeps (the tree, the sensors, the judge cost the rest). The first episode also pays
-the imports a trial worker pays once; it is reported but left out of the median when there
-are more than two runs. The last line is machine-readable.
+Runs one episode (scenario, variant, seed) several times and reports its robot time per
+CPU second and per wall second. The machine is shared, so CPU time is the steadier figure.
+Each run is a fresh process whose imports are done before the clock starts (a trial worker
+pays them once): an episode run after another in the same process is not the same episode
+yet, because OMPL ignores `RNG.setSeed(0)` and the skills plan with seed 0. The baseline,
+measured between the episodes, is bench/sim_speed.py's bare `stepSimulation` of the default
+world: the ratio says how much of the physics' own speed an episode keeps (the tree, the
+sensors and the judge cost the rest). The last line is machine-readable.
 
     python bench/episode_speed.py [--scenario worlds/scenarios/three_objects.yaml]
         [--variant haptic] [--seed 11] [--runs 3]
@@ -15,12 +16,24 @@ are more than two runs. The last line is machine-readable.
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import statistics
 import time
 
 from bench.sim_speed import bare
 from tasks.episode import run_episode
+from tasks.registry import get_task
 from worlds.scenario import load_scenario
+
+
+def _timed_episode(scenario_path: str, variant: str, seed: int) -> tuple[str, float, float, float]:
+    """In a fresh process: (outcome, robot time, CPU s, wall s) of one episode, imports excluded."""
+    scenario = load_scenario(scenario_path)
+    get_task(scenario.task)  # imports the task's modules
+    wall, cpu = time.perf_counter(), time.process_time()
+    record = run_episode(scenario, variant=variant, seed=seed)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return record["outcome"], record["robot_time_s"], cpu, wall
 
 
 def main() -> None:
@@ -30,27 +43,23 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=11)
     parser.add_argument("--runs", type=int, default=3)
     args = parser.parse_args()
-    scenario = load_scenario(args.scenario)
     cpu_rtf, wall_rtf, cpu_s, physics_rtf = [], [], [], []
+    context = mp.get_context("spawn")
     for run in range(args.runs):
-        wall, cpu = time.perf_counter(), time.process_time()
-        record = run_episode(scenario, variant=args.variant, seed=args.seed)
-        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-        robot = record["robot_time_s"]
+        with context.Pool(1) as pool:
+            outcome, robot, cpu, wall = pool.apply(_timed_episode, (args.scenario, args.variant, args.seed))
         physics_rtf.append(bare(10.0)[1])
         print(
-            f"run {run + 1}: {record['outcome']}, {robot:.1f} s robot time in {cpu:.2f} s CPU"
+            f"run {run + 1}: {outcome}, {robot:.1f} s robot time in {cpu:.2f} s CPU"
             f" ({robot / cpu:.1f}x), {wall:.2f} s wall ({robot / wall:.1f}x);"
             f" bare physics {physics_rtf[-1]:.1f}x CPU"
         )
         cpu_rtf.append(robot / cpu)
         wall_rtf.append(robot / wall)
         cpu_s.append(cpu)
-    kept = slice(1, None) if args.runs > 2 else slice(None)
-    rtf, rtf_wall = statistics.median(cpu_rtf[kept]), statistics.median(wall_rtf[kept])
-    cpu, base = statistics.median(cpu_s[kept]), statistics.median(physics_rtf)
-    first = 2 if args.runs > 2 else 1
-    print(f"median of runs {first}-{args.runs}, {args.scenario} {args.variant} seed {args.seed}:")
+    rtf, rtf_wall = statistics.median(cpu_rtf), statistics.median(wall_rtf)
+    cpu, base = statistics.median(cpu_s), statistics.median(physics_rtf)
+    print(f"median of {args.runs} runs, {args.scenario} {args.variant} seed {args.seed}:")
     print(
         f"  {cpu:.2f} s CPU per episode, {rtf:.1f}x real time by CPU ({rtf_wall:.1f}x by wall);"
         f" bare physics {base:.1f}x; the episode keeps {rtf / base:.0%}"

@@ -683,8 +683,10 @@ class CloseHaptic(_GraspBehaviour):
         rest = yield from self.rest_forces()
         model = self.local_model(exclude=grasp.target.name)
         rule = StateRule(params.touch_n, params.hold_force_n[0], params.excessive_force_n, params.slip_rows)
-        near = grasp.width_across + CLOSE_SLOW_ABOVE_M
-        far = grasp.width_across - 0.012
+        # Slowly from the estimate's widest side on: an outline estimated too narrow across the
+        # fingers (a round glass probed as a 4.6 x 6.4 cm box) is still met slowly.
+        widest = max(grasp.width_across, *as_estimate(grasp.target).size_xy)
+        near = min(grasp.opening, widest + CLOSE_SLOW_ABOVE_M)
         recentres = 0
         last_side = 0.0
         touch = TouchDetector(rest, params.touch_n)
@@ -788,9 +790,10 @@ class CloseHaptic(_GraspBehaviour):
                     raise StepFailedError("closed on nothing")
                 # The fingers are position-controlled and stiff: the force at a touch grows with how far
                 # the command leads the fingers, so near the object it leads by half a millimetre only.
-                # Slowly only where the object is expected to be met; through the rest, quickly.
-                expected = far < width < near
-                lead = params.close_lead_m if expected else 8 * params.close_lead_m
+                # Quickly only while wider than where the object is expected to be met; from there
+                # on slowly: one narrower than estimated may be met anywhere below (a glass the
+                # localization thought 1.5 cm wider was met at full speed and broke at 26 N).
+                lead = params.close_lead_m if width < near else 8 * params.close_lead_m
                 self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
             regulator = GripRegulator(
                 self.snap.gripper_width + 0.0002,
@@ -833,7 +836,7 @@ class CloseHaptic(_GraspBehaviour):
             yield from self.wait(0.2)
             # The object's width across the fingers is known from the grip now: open only a
             # little, and close slowly from there (over its axis it is wider than the chord held).
-            near, far = held_at + 0.007, held_at - 0.012
+            near = held_at + 0.007
             yield from self.move_line(
                 model, step * across, 0.03, None, self.snap.gripper_width + 0.004, "across"
             )

@@ -68,10 +68,12 @@ def run_skills(
     max_s: float = 40.0,
     yaw_error_deg: float = 0.0,
     setup=None,
+    outline: tuple[float, float] | None = None,
 ) -> Outcome:
     """Calibrate, then run the tree on the object's estimate (the truth moved by offset_xy, turned).
 
     `setup(episode)`, if given, runs before the first tick (a test's hook into the simulation).
+    `outline`: an estimated box footprint (m) in place of the true one.
     """
     scenario = load_scenario(scenario_path, tasks=task_names())
     episode = start_episode(scenario, 1)
@@ -84,10 +86,10 @@ def run_skills(
         estimate = ObjectEstimate(
             obj.name,
             (x + offset_xy[0], y + offset_xy[1]),
-            obj.footprint,
+            obj.footprint if outline is None else outline,
             obj.initial_yaw + math.radians(yaw_error_deg),
             obj.height,
-            obj.shape == "cylinder",
+            obj.shape == "cylinder" and outline is None,
         )
         bb = py_trees.blackboard.Client(name="test setup")
         for key, value in (("/grasp/target", estimate), ("/grasp/hypotheses", [estimate])):
@@ -164,6 +166,14 @@ def test_haptic_force_regulation_keeps_a_glass_whole(tmp_path: Path) -> None:
     glass = haptic.verdict["objects"][0]
     assert not glass["broken"] and glass["max_force_n"] < 12.0
     assert haptic.lifted_m > 0.025
+
+
+def test_a_glass_estimated_too_narrow_is_still_closed_on_gently(tmp_path: Path) -> None:
+    """The 6 cm glass estimated as a 4.6 x 6.4 cm box: closing across its 4.6 cm side, the
+    fingers must already be slow when they meet it at 6 cm (quick, they broke it at 26 N)."""
+    out = run_skills(one_object_scenario(tmp_path, GLASS, "glass"), pick(haptic=True), outline=(0.046, 0.064))
+    glass = out.verdict["objects"][0]
+    assert not glass["broken"] and glass["max_force_n"] < 12.0, glass["max_force_n"]
 
 
 # -- planning and the grasp state, without a simulator ----------------------------------------------

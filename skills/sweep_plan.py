@@ -36,6 +36,7 @@ from skills.workcell import Workcell
 
 WRIST_2 = -math.pi / 2
 SHOULDER_Z = rm.DH_D[0]
+HOVER_TOLERANCE_M = 1e-4  # a hover shape rises at most this much more than it must (each try: a pose solve)
 
 
 class SweepParams(BaseModel):
@@ -309,7 +310,7 @@ def hover_shape(shape: ArmShape, height: float, min_radius: float) -> ArmShape:
             hi -= 0.02
         if (clear(hi) or -1.0) < height:
             continue
-        for _ in range(30):  # bisection on how high the shape is raised
+        while hi - lo > HOVER_TOLERANCE_M:  # bisection on how high the shape is raised
             mid = 0.5 * (lo + hi)
             c = clear(mid)
             lo, hi = (lo, mid) if c is not None and c >= height else (mid, hi)

@@ -9,14 +9,18 @@ sim-time budget):
    meets the object's side nearest the base. A rigid part landing on an object
    stops against the motors' full force (a protective stop, and it would break a
    glass), so what the robot does not know yet it meets with its soft pads.
-2. **Top, soft**: pad 8 lowers onto the top just beyond that side: the height.
-3. **Outline, with the fingertips**: the gripper points down with its fingers wide
-   open around the object, which the near side and the size class now guarantee
-   fits between them, the fingertip pads a little below the top (the body clears
-   it); it slides along the closing axis one way and the other, guarded by the
-   taxels: each finger's pad meets the near side, a point of the outline (where
-   across the pad the taxels felt it). Then the closing axis turns by 45 degrees,
-   four directions in all, re-centring after each.
+2. **Top, soft**: the gripper points down over the object with its fingers wide
+   open around it (the near side and the size class guarantee it fits between
+   them) and comes down, slowly only below the tallest top expected, until its
+   soft bottom, pad 10, lands on the top between the fingers: the height, on the
+   way to the straddles and without a second cane-tip landing. (`top_by_gripper`
+   False: pad 8 is lowered onto the top from the cane tip instead, as before.)
+3. **Outline, with the fingertips**: the fingertip pads a little below the top (the
+   body clears it), the gripper slides along the closing axis one way and the
+   other, guarded by the taxels: each finger's pad meets the near side, a point of
+   the outline (where across the pad the taxels felt it). Then the closing axis
+   turns (`directions` in all: along the line, across it, then between), re-centring
+   after each.
 4. **Fit** a circle or a rectangle to the outline points and the near side
    (`skills.probe`): centre, size, yaw; the height from step 2.
 
@@ -105,6 +109,7 @@ class LocalizeParams(BaseModel):
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
     side_probe_doubt_m: float = Field(0.012, ge=0.0)  # pads feel the sides when the centre is less sure
+    top_by_gripper: bool = True  # the gripper's bottom finds the top (else pad 8 from the cane tip)
 
 
 @dataclass
@@ -328,21 +333,31 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 supports.append(side)
                 guess = _centre_from(supports, guess, self._mid_half())
         across = float(guess @ v)
-        top = yield from self._top(h, u, s_in, pan)
         centre = (s_in + p.max_half_width) * u + across * v
+        yaw0 = math.atan2(u[1], u[0])
+        if p.top_by_gripper:  # the gripper's soft bottom finds the top on its way down to the straddle
+            return (yield from self._fingers(h, centre, supports, None, yaw0, find_top=True))
+        top = yield from self._top(h, u, s_in, pan)
         if top is None:  # nothing under the pad: too low to feel from above, or not there
             return h.with_(
                 position=(float(centre[0]), float(centre[1])), localized=True, confidence=0.3, probes=1
             )
-        return (yield from self._fingers(h, centre, supports, top, math.atan2(u[1], u[0])))
+        return (yield from self._fingers(h, centre, supports, top, yaw0))
 
     def _fingers(
-        self, h: Hypothesis, centre: np.ndarray, supports: list[Support], top: float | None, yaw0: float
+        self,
+        h: Hypothesis,
+        centre: np.ndarray,
+        supports: list[Support],
+        top: float | None,
+        yaw0: float,
+        find_top: bool = False,
     ) -> Iterator[_Move | _Grip]:
         """Taxel straddles around centre in up to `directions` closing directions, then the fit.
 
         `top`: the top's z if something felt it; unknown, the fingers come down from above the
-        tallest object expected and probe low.
+        tallest object expected and probe low. `find_top`: the first descent lands the gripper's
+        soft bottom (pad 10) on the top between the open fingers (`_land_on_top`).
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -362,6 +377,14 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         # across until the taxels say the fingers' strip runs through the middle of the outline.
         if not (yield from self._move_above(centre, yaw0)):
             return h.with_(position=(float(centre[0]), float(centre[1])), height=height, localized=True)
+        if find_top:
+            felt = yield from self._land_on_top(centre, low + 0.02)
+            if felt is not None:
+                top, height = felt, felt - z0
+                z_probe = max(top - p.probe_below_top_m, low)
+                yield from self._line_to(
+                    np.array([*centre, z_probe]), p.return_speed_m_s, "off the top", None, check=False
+                )
         for k, turn in enumerate(order):
             if self._over_budget():
                 break
@@ -419,11 +442,15 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
         assert self._robot is not None
         above = top + 0.02 + TIP_BELOW_TCP
-        if self._tcp(self._robot.sense())[2, 3] > above + 0.01:  # down to just above the top, quickly
+        here = self._tcp(self._robot.sense())[:3, 3]
+        if here[2] > above + 0.01:  # down to just above the top, quickly
             yield from self._line_to(np.array([*centre, above]), p.rise_speed_m_s, "down", guard)
-        yield from self._line_to(
-            np.array([*centre, z_probe]), p.descend_speed_m_s, "descend", guard, taxel_n=p.taxel_force_n
-        )
+        if np.linalg.norm(here - np.array([*centre, z_probe])) < 1e-3:  # there already (off a top)
+            self._result = _Result(False, "", self._robot.sense(), 0.0)
+        else:
+            yield from self._line_to(
+                np.array([*centre, z_probe]), p.descend_speed_m_s, "descend", guard, taxel_n=p.taxel_force_n
+            )
         if self._result is not None and self._result.touched:  # brushed something going down
             yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
             return []
@@ -433,6 +460,42 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             if touch is not None:
                 found.append(touch)
         return found
+
+    def _land_on_top(self, centre: np.ndarray, z_lowest: float) -> Iterator[_Move | _Grip]:
+        """From above everything, the open gripper down around centre until its soft bottom
+        (pad 10) meets the top between the fingers; the top's z, or None (nothing felt).
+
+        Quickly while the fingertips are above the tallest object expected, at the fingers'
+        descending speed while only they could meet something, slowly (`tip_top_speed_m_s`)
+        once pad 10 is below the tallest top; the taxels guard the fingers all the way. A
+        soft pad landing straight down on a top cannot tip, push or break anything. Where
+        the gripper ends when nothing was felt: the TCP at z_lowest.
+        """
+        p = self.params
+        z_max = self.workcell.table_height + self.workcell.max_object_height + 0.01
+        guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
+        stages = (
+            (z_max + TIP_BELOW_TCP, p.rise_speed_m_s, "down", None),
+            (z_max - BODY_ABOVE_TCP, p.descend_speed_m_s, "descend", p.taxel_force_n),
+            (z_lowest, p.tip_top_speed_m_s, "top", p.taxel_force_n),
+        )
+        assert self._robot is not None
+        for z, speed, what, taxel_n in stages:
+            if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
+                continue
+            yield from self._line_to(np.array([*centre, z]), speed, what, guard, taxel_n=taxel_n)
+            result = self._result
+            assert result is not None
+            if result.reason.startswith("no line"):
+                return None
+            if not result.touched:
+                continue
+            felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
+            if what != "top" or not felt:  # a finger or the arm met something: no top here
+                yield from self._rise(z_max + TIP_BELOW_TCP)
+                return None
+            return float(self._tcp(result.snap)[2, 3]) + BODY_ABOVE_TCP + result.speed * TOP_DELAY_S
+        return None
 
     def _fingers_clear(
         self, touches: list[Touch], supports: list[Support], centre: np.ndarray, yaw: float

@@ -20,7 +20,8 @@ sim-time budget):
    other, guarded by the taxels: each finger's pad meets the near side, a point of
    the outline (where across the pad the taxels felt it). Then the closing axis
    turns (`directions` in all: along the line, across it, then between), re-centring
-   after each.
+   after each; at the probing height where the outline felt so far lies well inside
+   the circle the fingers sweep, else above the top.
 4. **Fit** a circle or a rectangle to the outline points and the near side
    (`skills.probe`): centre, size, yaw; the height from step 2.
 
@@ -394,8 +395,17 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             if k > 0:
                 if not self._fingers_clear(touches, supports, centre, yaw):
                     continue  # the outline so far might reach under a finger: not this direction
-                yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
-                yield from self._turn_to(down_pose((centre[0], centre[1], top + 0.02 + TIP_BELOW_TCP), yaw))
+                if self._turn_clear(touches, supports, centre):
+                    # The outline felt so far lies well inside the fingers' circle: turn down there.
+                    yield from self._turn_to(down_pose((*centre, z_probe), yaw), p.taxel_force_n)
+                    if self._result is not None and self._result.touched:
+                        yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
+                        continue
+                else:
+                    yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
+                    yield from self._turn_to(
+                        down_pose((centre[0], centre[1], top + 0.02 + TIP_BELOW_TCP), yaw)
+                    )
             shifts = [0.0, 0.02, -0.04] if k == 0 else [0.0]
             for n_try, shift in enumerate(shifts):
                 if self._over_budget():
@@ -496,6 +506,30 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 return None
             return float(self._tcp(result.snap)[2, 3]) + BODY_ABOVE_TCP + result.speed * TOP_DELAY_S
         return None
+
+    def _turn_clear(self, touches: list[Touch], supports: list[Support], centre: np.ndarray) -> bool:
+        """Whether the open fingers can turn about the vertical through centre, and move there
+        from where the tool is, at the probing height: the fitted outline, grown by its doubt and
+        a margin, lies inside the circle the finger pads' faces sweep, from both."""
+        assert self._robot is not None
+        snap = self._robot.sense()
+        fit = fit_footprint(touches, tuple(centre), supports)
+        if fit is None:
+            return False
+        c = np.array(fit.center)
+        if fit.shape == "cylinder":
+            outline = c[None, :] + fit.size[0] / 2 * np.array(
+                [[math.cos(a), math.sin(a)] for a in np.linspace(0.0, math.tau, 16, endpoint=False)]
+            )
+        else:
+            cy, sy = math.cos(fit.yaw), math.sin(fit.yaw)
+            corners = [(sa * fit.size[0] / 2, sb * fit.size[1] / 2) for sa in (-1, 1) for sb in (-1, 1)]
+            outline = c + np.array([(a * cy - b * sy, a * sy + b * cy) for a, b in corners])
+        margin = 2 * fit.rms + 0.012
+        for axis in (centre, self._tcp(snap)[:2, 3]):
+            if float(np.max(np.linalg.norm(outline - axis, axis=1))) + margin >= snap.gripper_width / 2:
+                return False
+        return True
 
     def _fingers_clear(
         self, touches: list[Touch], supports: list[Support], centre: np.ndarray, yaw: float
@@ -1037,15 +1071,19 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
     def _rise_clear(self) -> Iterator[_Move | _Grip]:
         yield from self._rise(self._z_clear + FINGER_HANG)
 
-    def _turn_to(self, pose: np.ndarray) -> Iterator[_Move | _Grip]:
-        """Move the tool to a pose: pointing down over the same spot, a wrist-3 turn; else a line."""
+    def _turn_to(self, pose: np.ndarray, taxel_n: float | None = None) -> Iterator[_Move | _Grip]:
+        """Move the tool to a pose: pointing down over the same spot, a wrist-3 turn; else a line.
+
+        `taxel_n`: the finger pads guard it too (turning around an object)."""
         assert self._robot is not None and self._probe_world is not None
         snap = self._robot.sense()
         here = self._tcp(snap)
         q = self._robot_q()
         if here[2, 2] < -0.99 and np.linalg.norm(here[:3, 3] - pose[:3, 3]) < 0.03:
             if np.linalg.norm(here[:3, 3] - pose[:3, 3]) > 1e-3:
-                yield from self._line_to(pose[:3, 3], self.params.rise_speed_m_s, "across")
+                yield from self._line_to(pose[:3, 3], self.params.rise_speed_m_s, "across", taxel_n=taxel_n)
+                if taxel_n is not None and self._result is not None and self._result.touched:
+                    return
                 q = self._robot_q()
             turn = math.atan2(pose[1, 1], pose[0, 1]) - math.atan2(here[1, 1], here[0, 1])
             turn = math.remainder(turn, math.tau)
@@ -1064,7 +1102,14 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     < 1e-3
                 ):
                     guard = GuardSpec(ALL_PADS, wrench_force_n=15.0)
-                    yield _Move("turn", np.array([q, goal]), self.params.rise_speed_m_s, guard, tool=False)
+                    yield _Move(
+                        "turn",
+                        np.array([q, goal]),
+                        self.params.rise_speed_m_s,
+                        guard,
+                        tool=False,
+                        taxel_n=taxel_n,
+                    )
                     return
         line = straight_line(
             self._probe_world, self._robot_q(), pose, keep_orientation=False, gripper_width=snap.gripper_width

@@ -117,6 +117,7 @@ def _rect_support(normal: np.ndarray, cx: float, cy: float, ha: float, hb: float
     return float(cx * normal[0] + cy * normal[1] - ha * along - hb * across)
 
 
+SPAN_MARGIN_M = 0.02  # a rectangle's side may exceed the touches' widest spread by this much
 OUTLIER_M = 0.004  # a touch this far off the fitted outline is dropped (up to two of them)
 
 
@@ -171,6 +172,9 @@ def _fit(
     circ = least_squares(circle, (*guess, r0), loss="soft_l1", f_scale=0.003)
     rms_c = float(np.sqrt(np.mean(circle(circ.x) ** 2)))
 
+    # Touches on two facing sides alone leave a rectangle free to grow along them: no side may
+    # reach much beyond the touches' spread (the probes went all round the object).
+    span = float(np.max(np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)))
     best = None
     for yaw0 in np.linspace(0.0, math.pi / 2, 7, endpoint=False):
         c, s = math.cos(yaw0), math.sin(yaw0)
@@ -188,11 +192,12 @@ def _fit(
 
         sol = least_squares(rect, (*guess, ha0, hb0, yaw0), loss="soft_l1", f_scale=0.003)
         rms = float(np.sqrt(np.mean(rect(sol.x) ** 2)))
+        if 2 * max(abs(sol.x[2]), abs(sol.x[3])) > span + SPAN_MARGIN_M:
+            continue
         if best is None or rms < best[0]:
             best = (rms, sol.x)
-    assert best is not None
-    rms_b, xb = best
-    if rms_b < BOX_RATIO * rms_c and rms_c > ROUND_RMS_M and len(touches) >= 4:
+    rms_b, xb = best if best is not None else (math.inf, None)
+    if xb is not None and rms_b < BOX_RATIO * rms_c and rms_c > ROUND_RMS_M and len(touches) >= 4:
         ha, hb, yaw = abs(xb[2]), abs(xb[3]), math.remainder(xb[4], math.pi)
         if ha < hb:  # the footprint's x is its longer side
             ha, hb, yaw = hb, ha, math.remainder(yaw + math.pi / 2, math.pi)

@@ -92,3 +92,25 @@ def test_fit_tells_a_circle_from_a_rectangle():
     assert fit is not None and fit.shape == "box"
     assert sorted(fit.size) == pytest.approx([0.04, 0.06], abs=0.003)
     assert math.degrees(abs(math.remainder(fit.yaw - yaw, math.pi / 2))) < 3.0
+
+
+def test_fit_keeps_a_rectangle_within_the_touches_spread():
+    # Touches of a 7.3 x 5.1 cm box at (0.649, -0.319) from three closing directions, and its near
+    # side felt by pad 8 (explore seed 100, no side probes): most lie on two facing sides, which
+    # let an unbounded rectangle run 64 cm along them, 25 cm off, with a smaller residual than
+    # the true one.
+    touches = [
+        Touch((0.6250568106979387, -0.3049199781071626), (0.8305543515752813, -0.5569375809544226), 0.12),
+        Touch((0.6951806746120518, -0.32322352643802177), (-0.8305543515752813, 0.5569375809544226), 0.12),
+        Touch((0.6316170746502682, -0.3596073021989489), (0.5569375809544227, 0.8305543515752812), 0.12),
+        Touch((0.6703451304836378, -0.27714818288767007), (-0.5569375809544227, -0.8305543515752812), 0.12),
+        Touch((0.6540595992758168, -0.34552955855978934), (-0.44081237721069405, 0.8975992692164231), 0.12),
+        Touch((0.6523591674979858, -0.28678579583250796), (0.44081237721069405, -0.8975992692164231), 0.12),
+    ]
+    near = Support((0.8305543515752813, -0.5569375809544226), 0.6793853269432156)
+    fit = fit_footprint(touches, (0.6528654538184518, -0.3163265815344884), [near])
+    assert fit is not None and fit.shape == "box"
+    # (The fit is that sensitive: these are the touches to the last digit.) Along those sides
+    # the touches leave its length loose, but within their spread (9 cm).
+    assert max(fit.size) < 0.09 + 0.02 and min(fit.size) == pytest.approx(0.0511, abs=0.003)
+    assert math.dist(fit.center, (0.6493, -0.3189)) < 0.01

@@ -383,8 +383,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             if felt is not None:
                 top, height = felt, felt - z0
                 z_probe = max(top - p.probe_below_top_m, low)
+                # Up off the top: pad 10 still presses on it, and its lagging reading rises on.
+                off = GuardSpec(tuple(x for x in ALL_PADS if x != 10), wrench_force_n=15.0)
                 yield from self._line_to(
-                    np.array([*centre, z_probe]), p.return_speed_m_s, "off the top", None, check=False
+                    np.array([*centre, z_probe]), p.return_speed_m_s, "off the top", off, check=False
                 )
         for k, turn in enumerate(order):
             if self._over_budget():
@@ -969,8 +971,21 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             )
             if self._result is not None and self._result.touched:
                 pass  # touched early: handled below as the touch
+        end = np.array([*(centre + (width / 2 + beyond) * u), z])
         if self._result is None or not self._result.touched or free <= 0.005:
-            end = np.array([*(centre + (width / 2 + beyond) * u), z])
+            yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
+        # Only the finger ahead felt something, barely: most often its rest reading had drifted
+        # over a long slow slide (nothing stands beyond it where it came from). Once, from a
+        # fresh rest: a real touch there presses harder at once and stops it again.
+        ahead = "left" if sign > 0 else "right"
+        result = self._result
+        if (
+            result is not None
+            and result.touched
+            and result.reason.startswith(f"taxels {ahead} ")
+            and float(window_load(result.snap.taxels, self._rest_taxels()).max()) < 2 * taxel_n
+        ):
+            self._taxel_history.clear()
             yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
         result = self._result
         assert result is not None
@@ -1195,11 +1210,18 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         start = robot.sense()
         guard = make_guard(step.guard, calibration, start) if step.guard else None
         if step.taxel_n is not None:
-            rest = np.mean(self._taxel_history, axis=0) if len(self._taxel_history) >= 4 else start.taxels
-            guard = _with_taxels(guard, rest, step.taxel_n)
+            guard = _with_taxels(guard, self._rest_taxels(start), step.taxel_n)
         self._motion_id = robot.execute(trajectory, guard)
         self.feedback_message = step.what
         return True
+
+    def _rest_taxels(self, snap: Snapshot | None = None) -> np.ndarray:
+        """The finger pads' untouched reading a probe compares with: the mean of the last few
+        readings while not probing, else the current one."""
+        if len(self._taxel_history) >= 4:
+            return np.mean(self._taxel_history, axis=0)
+        assert self._robot is not None
+        return (snap or self._robot.sense()).taxels
 
     def update(self) -> Status:
         robot = self._robot

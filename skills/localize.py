@@ -420,7 +420,13 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     )
                 # Along the line the centre is a guess towards the far side: slide past it.
                 found = yield from self._straddle(
-                    centre, yaw, z_probe, top, touches, 0.02 if k == 0 else -0.005
+                    centre,
+                    yaw,
+                    z_probe,
+                    top,
+                    touches,
+                    0.02 if k == 0 else -0.005,
+                    known_top=height is not None,
                 )
                 touches += found
                 if len(found) == 2:  # re-centre along this direction
@@ -448,8 +454,12 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         top: float,
         known: list[Touch],
         beyond: float = -0.005,
+        known_top: bool = True,
     ) -> Iterator[_Move | _Grip]:
-        """Down to the probe height around centre, then a slide each way; the touches found."""
+        """Down to the probe height around centre, then a slide each way; the touches found.
+
+        `known_top` False: the gripper's bottom may land on a top on the way down, as slowly as
+        when it looks for one."""
         p = self.params
         guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
         assert self._robot is not None
@@ -460,8 +470,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         if np.linalg.norm(here - np.array([*centre, z_probe])) < 1e-3:  # there already (off a top)
             self._result = _Result(False, "", self._robot.sense(), 0.0)
         else:
+            speed = p.descend_speed_m_s if known_top else p.tip_top_speed_m_s
             yield from self._line_to(
-                np.array([*centre, z_probe]), p.descend_speed_m_s, "descend", guard, taxel_n=p.taxel_force_n
+                np.array([*centre, z_probe]), speed, "descend", guard, taxel_n=p.taxel_force_n
             )
         if self._result is not None and self._result.touched:  # brushed something going down
             yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
@@ -486,16 +497,20 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         p = self.params
         z_max = self.workcell.table_height + self.workcell.max_object_height + 0.01
         guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
+        # Twice the probing threshold on the taxels: over seconds of descent the noise of 156
+        # taxels now and then passes the probing one with nothing there (a finger meeting a top
+        # edge at these speeds still stops well before it presses hard).
+        taxel_n = 2 * p.taxel_force_n
         stages = (
             (z_max + TIP_BELOW_TCP, p.rise_speed_m_s, "down", None),
-            (z_max - BODY_ABOVE_TCP, p.descend_speed_m_s, "descend", p.taxel_force_n),
-            (z_lowest, p.tip_top_speed_m_s, "top", p.taxel_force_n),
+            (z_max - BODY_ABOVE_TCP, p.descend_speed_m_s, "descend", taxel_n),
+            (z_lowest, p.tip_top_speed_m_s, "top", taxel_n),
         )
         assert self._robot is not None
-        for z, speed, what, taxel_n in stages:
+        for z, speed, what, taxels in stages:
             if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
                 continue
-            yield from self._line_to(np.array([*centre, z]), speed, what, guard, taxel_n=taxel_n)
+            yield from self._line_to(np.array([*centre, z]), speed, what, guard, taxel_n=taxels)
             result = self._result
             assert result is not None
             if result.reason.startswith("no line"):

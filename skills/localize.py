@@ -105,7 +105,7 @@ class LocalizeParams(BaseModel):
     budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
     crowding_tolerance_m: float = Field(0.005, ge=0.0)  # into the 1 cm margin kept around others
     max_crowding_m: float = Field(0.05, ge=0.0)  # into a hypothesis not localized yet (its extent is a guess)
-    tip_top_speed_m_s: float = Field(0.03, gt=0.0)  # the gripper's soft bottom down onto a top
+    tip_top_speed_m_s: float = Field(0.05, gt=0.0)  # the gripper's soft bottom onto a top (a glass: 8 N)
     landing_step_m: float = Field(0.05, gt=0.0)  # apart along the doubtful line, looking for a top
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
@@ -442,7 +442,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     shifts[n_try + 1 : n_try + 2] = [math.copysign(0.01, across)]
                 elif found:
                     break
-        yield from self._rise(top + 0.04 + TIP_BELOW_TCP)
+        yield from self._rise_clear()  # in one go: whatever comes next starts from above it all
         fit = fit_footprint(touches, tuple(centre), supports)
         return self._refined(h, fit, centre, height, len(touches) + len(supports))
 

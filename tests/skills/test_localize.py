@@ -114,3 +114,40 @@ def test_fit_keeps_a_rectangle_within_the_touches_spread():
     # the touches leave its length loose, but within their spread (9 cm).
     assert max(fit.size) < 0.09 + 0.02 and min(fit.size) == pytest.approx(0.0511, abs=0.003)
     assert math.dist(fit.center, (0.6493, -0.3189)) < 0.01
+
+
+GLASS = "{name: glass, shape: cylinder, radius: 0.03, height: 0.15, mass: 0.2, fragile: {break_force_n: 15}}"
+
+
+def test_the_gripper_lands_on_a_glass_top_gently_and_measures_its_height(tmp_path):
+    scn = scenario(tmp_path, [GLASS], region=(0.69, 0.71, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    try:
+        glass = episode.judge.world.objects[0]
+        centre = np.array(glass.initial_position[:2])
+        radial = centre / np.linalg.norm(centre)
+        guess = centre + 0.04 * radial + 0.015 * np.array([-radial[1], radial[0]])
+        h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 2, (0.1, 0.03), tuple(radial))
+        key = "/explore/hypotheses"
+        localize = LocalizeHypotheses("Localize", workcell(scn))
+        root = py_trees.composites.Sequence(
+            "Probe", memory=True, children=[CalibrateSkin(), Put(key, [h]), localize]
+        )
+        with_tree(episode, root)
+        landed = []
+        while episode.robot.time < 150:
+            status = episode.tick()
+            step = localize._step
+            if getattr(step, "what", "") == "top" and localize.feedback_message == "top":
+                landed.append(episode.judge.evaluate()["objects"][0]["max_force_n"] or 0.0)
+            if status not in (py_trees.common.Status.RUNNING, py_trees.common.Status.INVALID):
+                break
+        assert status == py_trees.common.Status.SUCCESS
+        assert landed and max(landed) < 10.0, landed  # the glass breaks at 15 N
+        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        assert found.height == pytest.approx(glass.height, abs=0.003)
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["broken"] and report["max_force_n"] < 10.0
+        assert not report["toppled"] and report["max_moved_m"] < 0.01
+    finally:
+        episode.client.disconnect()

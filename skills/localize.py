@@ -380,6 +380,13 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return h.with_(position=(float(centre[0]), float(centre[1])), height=height, localized=True)
         if find_top:
             felt = yield from self._land_on_top(centre, low + 0.02)
+            if felt is None:  # nothing under the gripper's bottom: too low to feel, or not there
+                # (what the near side met may be another object's edge: no straddles low down,
+                # they would sweep the table blindly)
+                yield from self._rise_clear()
+                return h.with_(
+                    position=(float(centre[0]), float(centre[1])), localized=True, confidence=0.3, probes=1
+                )
             if felt is not None:
                 top, height = felt, felt - z0
                 z_probe = max(top - p.probe_below_top_m, low)

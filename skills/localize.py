@@ -337,7 +337,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         centre = (s_in + p.max_half_width) * u + across * v
         yaw0 = math.atan2(u[1], u[0])
         if p.top_by_gripper:  # the gripper's soft bottom finds the top on its way down to the straddle
-            return (yield from self._fingers(h, centre, supports, None, yaw0, find_top=True))
+            found = yield from self._fingers(h, centre, supports, None, yaw0, find_top=True)
+            if found is not None:
+                return found
+            # Nothing under its 10 cm: pad 8, 22 cm long across the line, looks wider.
         top = yield from self._top(h, u, s_in, pan)
         if top is None:  # nothing under the pad: too low to feel from above, or not there
             return h.with_(
@@ -358,7 +361,8 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
 
         `top`: the top's z if something felt it; unknown, the fingers come down from above the
         tallest object expected and probe low. `find_top`: the first descent lands the gripper's
-        soft bottom (pad 10) on the top between the open fingers (`_land_on_top`).
+        soft bottom (pad 10) on the top between the open fingers (`_land_on_top`); None if it
+        found none.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -380,21 +384,17 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return h.with_(position=(float(centre[0]), float(centre[1])), height=height, localized=True)
         if find_top:
             felt = yield from self._land_on_top(centre, low + 0.02)
-            if felt is None:  # nothing under the gripper's bottom: too low to feel, or not there
-                # (what the near side met may be another object's edge: no straddles low down,
-                # they would sweep the table blindly)
+            if felt is None:  # nothing under the gripper's bottom: no straddles low down, they
+                # would sweep the table blindly (what the near side met may be another's edge)
                 yield from self._rise_clear()
-                return h.with_(
-                    position=(float(centre[0]), float(centre[1])), localized=True, confidence=0.3, probes=1
-                )
-            if felt is not None:
-                top, height = felt, felt - z0
-                z_probe = max(top - p.probe_below_top_m, low)
-                # Up off the top: pad 10 still presses on it, and its lagging reading rises on.
-                off = GuardSpec(tuple(x for x in ALL_PADS if x != 10), wrench_force_n=15.0)
-                yield from self._line_to(
-                    np.array([*centre, z_probe]), p.return_speed_m_s, "off the top", off, check=False
-                )
+                return None
+            top, height = felt, felt - z0
+            z_probe = max(top - p.probe_below_top_m, low)
+            # Up off the top: pad 10 still presses on it, and its lagging reading rises on.
+            off = GuardSpec(tuple(x for x in ALL_PADS if x != 10), wrench_force_n=15.0)
+            yield from self._line_to(
+                np.array([*centre, z_probe]), p.return_speed_m_s, "off the top", off, check=False
+            )
         for k, turn in enumerate(order):
             if self._over_budget():
                 break

@@ -9,14 +9,19 @@ sim-time budget):
    meets the object's side nearest the base. A rigid part landing on an object
    stops against the motors' full force (a protective stop, and it would break a
    glass), so what the robot does not know yet it meets with its soft pads.
-2. **Top, soft**: pad 8 lowers onto the top just beyond that side: the height.
-3. **Outline, with the fingertips**: the gripper points down with its fingers wide
-   open around the object, which the near side and the size class now guarantee
-   fits between them, the fingertip pads a little below the top (the body clears
-   it); it slides along the closing axis one way and the other, guarded by the
-   taxels: each finger's pad meets the near side, a point of the outline (where
-   across the pad the taxels felt it). Then the closing axis turns by 45 degrees,
-   four directions in all, re-centring after each.
+2. **Top, soft**: the gripper points down over the object with its fingers wide
+   open around it (the near side and the size class guarantee it fits between
+   them) and comes down, slowly only below the tallest top expected, until its
+   soft bottom, pad 10, lands on the top between the fingers: the height, on the
+   way to the straddles and without a second cane-tip landing. (`top_by_gripper`
+   False: pad 8 is lowered onto the top from the cane tip instead, as before.)
+3. **Outline, with the fingertips**: the fingertip pads a little below the top (the
+   body clears it), the gripper slides along the closing axis one way and the
+   other, guarded by the taxels: each finger's pad meets the near side, a point of
+   the outline (where across the pad the taxels felt it). Then the closing axis
+   turns (`directions` in all: along the line, across it, then between), re-centring
+   after each; at the probing height where the outline felt so far lies well inside
+   the circle the fingers sweep, else above the top.
 4. **Fit** a circle or a rectangle to the outline points and the near side
    (`skills.probe`): centre, size, yaw; the height from step 2.
 
@@ -100,11 +105,12 @@ class LocalizeParams(BaseModel):
     budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
     crowding_tolerance_m: float = Field(0.005, ge=0.0)  # into the 1 cm margin kept around others
     max_crowding_m: float = Field(0.05, ge=0.0)  # into a hypothesis not localized yet (its extent is a guess)
-    tip_top_speed_m_s: float = Field(0.03, gt=0.0)  # the gripper's soft bottom down onto a top
+    tip_top_speed_m_s: float = Field(0.05, gt=0.0)  # the gripper's soft bottom onto a top (a glass: 8 N)
     landing_step_m: float = Field(0.05, gt=0.0)  # apart along the doubtful line, looking for a top
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
     side_probe_doubt_m: float = Field(0.012, ge=0.0)  # pads feel the sides when the centre is less sure
+    top_by_gripper: bool = True  # the gripper's bottom finds the top (else pad 8 from the cane tip)
 
 
 @dataclass
@@ -328,21 +334,35 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 supports.append(side)
                 guess = _centre_from(supports, guess, self._mid_half())
         across = float(guess @ v)
-        top = yield from self._top(h, u, s_in, pan)
         centre = (s_in + p.max_half_width) * u + across * v
+        yaw0 = math.atan2(u[1], u[0])
+        if p.top_by_gripper:  # the gripper's soft bottom finds the top on its way down to the straddle
+            found = yield from self._fingers(h, centre, supports, None, yaw0, find_top=True)
+            if found is not None:
+                return found
+            # Nothing under its 10 cm: pad 8, 22 cm long across the line, looks wider.
+        top = yield from self._top(h, u, s_in, pan)
         if top is None:  # nothing under the pad: too low to feel from above, or not there
             return h.with_(
                 position=(float(centre[0]), float(centre[1])), localized=True, confidence=0.3, probes=1
             )
-        return (yield from self._fingers(h, centre, supports, top, math.atan2(u[1], u[0])))
+        return (yield from self._fingers(h, centre, supports, top, yaw0))
 
     def _fingers(
-        self, h: Hypothesis, centre: np.ndarray, supports: list[Support], top: float | None, yaw0: float
+        self,
+        h: Hypothesis,
+        centre: np.ndarray,
+        supports: list[Support],
+        top: float | None,
+        yaw0: float,
+        find_top: bool = False,
     ) -> Iterator[_Move | _Grip]:
         """Taxel straddles around centre in up to `directions` closing directions, then the fit.
 
         `top`: the top's z if something felt it; unknown, the fingers come down from above the
-        tallest object expected and probe low.
+        tallest object expected and probe low. `find_top`: the first descent lands the gripper's
+        soft bottom (pad 10) on the top between the open fingers (`_land_on_top`); None if it
+        found none.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -362,6 +382,19 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         # across until the taxels say the fingers' strip runs through the middle of the outline.
         if not (yield from self._move_above(centre, yaw0)):
             return h.with_(position=(float(centre[0]), float(centre[1])), height=height, localized=True)
+        if find_top:
+            felt = yield from self._land_on_top(centre, low + 0.02)
+            if felt is None:  # nothing under the gripper's bottom: no straddles low down, they
+                # would sweep the table blindly (what the near side met may be another's edge)
+                yield from self._rise_clear()
+                return None
+            top, height = felt, felt - z0
+            z_probe = max(top - p.probe_below_top_m, low)
+            # Up off the top: pad 10 still presses on it, and its lagging reading rises on.
+            off = GuardSpec(tuple(x for x in ALL_PADS if x != 10), wrench_force_n=15.0)
+            yield from self._line_to(
+                np.array([*centre, z_probe]), p.return_speed_m_s, "off the top", off, check=False
+            )
         for k, turn in enumerate(order):
             if self._over_budget():
                 break
@@ -371,8 +404,17 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             if k > 0:
                 if not self._fingers_clear(touches, supports, centre, yaw):
                     continue  # the outline so far might reach under a finger: not this direction
-                yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
-                yield from self._turn_to(down_pose((centre[0], centre[1], top + 0.02 + TIP_BELOW_TCP), yaw))
+                if self._turn_clear(touches, supports, centre):
+                    # The outline felt so far lies well inside the fingers' circle: turn down there.
+                    yield from self._turn_to(down_pose((*centre, z_probe), yaw), p.taxel_force_n)
+                    if self._result is not None and self._result.touched:
+                        yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
+                        continue
+                else:
+                    yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
+                    yield from self._turn_to(
+                        down_pose((centre[0], centre[1], top + 0.02 + TIP_BELOW_TCP), yaw)
+                    )
             shifts = [0.0, 0.02, -0.04] if k == 0 else [0.0]
             for n_try, shift in enumerate(shifts):
                 if self._over_budget():
@@ -385,7 +427,13 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     )
                 # Along the line the centre is a guess towards the far side: slide past it.
                 found = yield from self._straddle(
-                    centre, yaw, z_probe, top, touches, 0.02 if k == 0 else -0.005
+                    centre,
+                    yaw,
+                    z_probe,
+                    top,
+                    touches,
+                    0.02 if k == 0 else -0.005,
+                    known_top=height is not None,
                 )
                 touches += found
                 if len(found) == 2:  # re-centre along this direction
@@ -401,7 +449,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     shifts[n_try + 1 : n_try + 2] = [math.copysign(0.01, across)]
                 elif found:
                     break
-        yield from self._rise(top + 0.04 + TIP_BELOW_TCP)
+        yield from self._rise_clear()  # in one go: whatever comes next starts from above it all
         fit = fit_footprint(touches, tuple(centre), supports)
         return self._refined(h, fit, centre, height, len(touches) + len(supports))
 
@@ -413,17 +461,26 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         top: float,
         known: list[Touch],
         beyond: float = -0.005,
+        known_top: bool = True,
     ) -> Iterator[_Move | _Grip]:
-        """Down to the probe height around centre, then a slide each way; the touches found."""
+        """Down to the probe height around centre, then a slide each way; the touches found.
+
+        `known_top` False: the gripper's bottom may land on a top on the way down, as slowly as
+        when it looks for one."""
         p = self.params
         guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
         assert self._robot is not None
         above = top + 0.02 + TIP_BELOW_TCP
-        if self._tcp(self._robot.sense())[2, 3] > above + 0.01:  # down to just above the top, quickly
+        here = self._tcp(self._robot.sense())[:3, 3]
+        if here[2] > above + 0.01:  # down to just above the top, quickly
             yield from self._line_to(np.array([*centre, above]), p.rise_speed_m_s, "down", guard)
-        yield from self._line_to(
-            np.array([*centre, z_probe]), p.descend_speed_m_s, "descend", guard, taxel_n=p.taxel_force_n
-        )
+        if np.linalg.norm(here - np.array([*centre, z_probe])) < 1e-3:  # there already (off a top)
+            self._result = _Result(False, "", self._robot.sense(), 0.0)
+        else:
+            speed = p.descend_speed_m_s if known_top else p.tip_top_speed_m_s
+            yield from self._line_to(
+                np.array([*centre, z_probe]), speed, "descend", guard, taxel_n=p.taxel_force_n
+            )
         if self._result is not None and self._result.touched:  # brushed something going down
             yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
             return []
@@ -433,6 +490,70 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             if touch is not None:
                 found.append(touch)
         return found
+
+    def _land_on_top(self, centre: np.ndarray, z_lowest: float) -> Iterator[_Move | _Grip]:
+        """From above everything, the open gripper down around centre until its soft bottom
+        (pad 10) meets the top between the fingers; the top's z, or None (nothing felt).
+
+        Quickly while the fingertips are above the tallest object expected, at the fingers'
+        descending speed while only they could meet something, slowly (`tip_top_speed_m_s`)
+        once pad 10 is below the tallest top; the taxels guard the fingers all the way. A
+        soft pad landing straight down on a top cannot tip, push or break anything. Where
+        the gripper ends when nothing was felt: the TCP at z_lowest.
+        """
+        p = self.params
+        z_max = self.workcell.table_height + self.workcell.max_object_height + 0.01
+        guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
+        # Twice the probing threshold on the taxels: over seconds of descent the noise of 156
+        # taxels now and then passes the probing one with nothing there (a finger meeting a top
+        # edge at these speeds still stops well before it presses hard).
+        taxel_n = 2 * p.taxel_force_n
+        stages = (
+            (z_max + TIP_BELOW_TCP, p.rise_speed_m_s, "down", None),
+            (z_max - BODY_ABOVE_TCP, p.descend_speed_m_s, "descend", taxel_n),
+            (z_lowest, p.tip_top_speed_m_s, "top", taxel_n),
+        )
+        assert self._robot is not None
+        for z, speed, what, taxels in stages:
+            if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
+                continue
+            yield from self._line_to(np.array([*centre, z]), speed, what, guard, taxel_n=taxels)
+            result = self._result
+            assert result is not None
+            if result.reason.startswith("no line"):
+                return None
+            if not result.touched:
+                continue
+            felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
+            if what != "top" or not felt:  # a finger or the arm met something: no top here
+                yield from self._rise(z_max + TIP_BELOW_TCP)
+                return None
+            return float(self._tcp(result.snap)[2, 3]) + BODY_ABOVE_TCP + result.speed * TOP_DELAY_S
+        return None
+
+    def _turn_clear(self, touches: list[Touch], supports: list[Support], centre: np.ndarray) -> bool:
+        """Whether the open fingers can turn about the vertical through centre, and move there
+        from where the tool is, at the probing height: the fitted outline, grown by its doubt and
+        a margin, lies inside the circle the finger pads' faces sweep, from both."""
+        assert self._robot is not None
+        snap = self._robot.sense()
+        fit = fit_footprint(touches, tuple(centre), supports)
+        if fit is None:
+            return False
+        c = np.array(fit.center)
+        if fit.shape == "cylinder":
+            outline = c[None, :] + fit.size[0] / 2 * np.array(
+                [[math.cos(a), math.sin(a)] for a in np.linspace(0.0, math.tau, 16, endpoint=False)]
+            )
+        else:
+            cy, sy = math.cos(fit.yaw), math.sin(fit.yaw)
+            corners = [(sa * fit.size[0] / 2, sb * fit.size[1] / 2) for sa in (-1, 1) for sb in (-1, 1)]
+            outline = c + np.array([(a * cy - b * sy, a * sy + b * cy) for a, b in corners])
+        margin = 2 * fit.rms + 0.012
+        for axis in (centre, self._tcp(snap)[:2, 3]):
+            if float(np.max(np.linalg.norm(outline - axis, axis=1))) + margin >= snap.gripper_width / 2:
+                return False
+        return True
 
     def _fingers_clear(
         self, touches: list[Touch], supports: list[Support], centre: np.ndarray, yaw: float
@@ -872,8 +993,21 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             )
             if self._result is not None and self._result.touched:
                 pass  # touched early: handled below as the touch
+        end = np.array([*(centre + (width / 2 + beyond) * u), z])
         if self._result is None or not self._result.touched or free <= 0.005:
-            end = np.array([*(centre + (width / 2 + beyond) * u), z])
+            yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
+        # Only the finger ahead felt something, barely: most often its rest reading had drifted
+        # over a long slow slide (nothing stands beyond it where it came from). Once, from a
+        # fresh rest: a real touch there presses harder at once and stops it again.
+        ahead = "left" if sign > 0 else "right"
+        result = self._result
+        if (
+            result is not None
+            and result.touched
+            and result.reason.startswith(f"taxels {ahead} ")
+            and float(window_load(result.snap.taxels, self._rest_taxels()).max()) < 2 * taxel_n
+        ):
+            self._taxel_history.clear()
             yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
         result = self._result
         assert result is not None
@@ -974,15 +1108,19 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
     def _rise_clear(self) -> Iterator[_Move | _Grip]:
         yield from self._rise(self._z_clear + FINGER_HANG)
 
-    def _turn_to(self, pose: np.ndarray) -> Iterator[_Move | _Grip]:
-        """Move the tool to a pose: pointing down over the same spot, a wrist-3 turn; else a line."""
+    def _turn_to(self, pose: np.ndarray, taxel_n: float | None = None) -> Iterator[_Move | _Grip]:
+        """Move the tool to a pose: pointing down over the same spot, a wrist-3 turn; else a line.
+
+        `taxel_n`: the finger pads guard it too (turning around an object)."""
         assert self._robot is not None and self._probe_world is not None
         snap = self._robot.sense()
         here = self._tcp(snap)
         q = self._robot_q()
         if here[2, 2] < -0.99 and np.linalg.norm(here[:3, 3] - pose[:3, 3]) < 0.03:
             if np.linalg.norm(here[:3, 3] - pose[:3, 3]) > 1e-3:
-                yield from self._line_to(pose[:3, 3], self.params.rise_speed_m_s, "across")
+                yield from self._line_to(pose[:3, 3], self.params.rise_speed_m_s, "across", taxel_n=taxel_n)
+                if taxel_n is not None and self._result is not None and self._result.touched:
+                    return
                 q = self._robot_q()
             turn = math.atan2(pose[1, 1], pose[0, 1]) - math.atan2(here[1, 1], here[0, 1])
             turn = math.remainder(turn, math.tau)
@@ -1001,7 +1139,14 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     < 1e-3
                 ):
                     guard = GuardSpec(ALL_PADS, wrench_force_n=15.0)
-                    yield _Move("turn", np.array([q, goal]), self.params.rise_speed_m_s, guard, tool=False)
+                    yield _Move(
+                        "turn",
+                        np.array([q, goal]),
+                        self.params.rise_speed_m_s,
+                        guard,
+                        tool=False,
+                        taxel_n=taxel_n,
+                    )
                     return
         line = straight_line(
             self._probe_world, self._robot_q(), pose, keep_orientation=False, gripper_width=snap.gripper_width
@@ -1087,11 +1232,18 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         start = robot.sense()
         guard = make_guard(step.guard, calibration, start) if step.guard else None
         if step.taxel_n is not None:
-            rest = np.mean(self._taxel_history, axis=0) if len(self._taxel_history) >= 4 else start.taxels
-            guard = _with_taxels(guard, rest, step.taxel_n)
+            guard = _with_taxels(guard, self._rest_taxels(start), step.taxel_n)
         self._motion_id = robot.execute(trajectory, guard)
         self.feedback_message = step.what
         return True
+
+    def _rest_taxels(self, snap: Snapshot | None = None) -> np.ndarray:
+        """The finger pads' untouched reading a probe compares with: the mean of the last few
+        readings while not probing, else the current one."""
+        if len(self._taxel_history) >= 4:
+            return np.mean(self._taxel_history, axis=0)
+        assert self._robot is not None
+        return (snap or self._robot.sense()).taxels
 
     def update(self) -> Status:
         robot = self._robot

@@ -3,8 +3,7 @@
 Runs one episode (scenario, variant, seed) several times and reports its robot time per
 CPU second and per wall second. The machine is shared, so CPU time is the steadier figure.
 Each run is a fresh process whose imports are done before the clock starts (a trial worker
-pays them once): an episode run after another in the same process is not the same episode
-yet, because OMPL ignores `RNG.setSeed(0)` and the skills plan with seed 0. The baseline,
+pays them once), so no run is warmed by the one before. The baseline,
 measured between the episodes, is bench/sim_speed.py's bare `stepSimulation` of the default
 world: the ratio says how much of the physics' own speed an episode keeps (the tree, the
 sensors and the judge cost the rest). The last line is machine-readable.

@@ -134,26 +134,27 @@ def _shape(elbow_z: float, wrist_z: float, base_z: float) -> tuple[float, float,
 
 @lru_cache(maxsize=256)
 def _tip(reach: float, wrist_z: float) -> tuple[float, float, float]:
-    """Shoulder, elbow, wrist-1 angles of the cane tip: elbow up, wrist joint at (reach, wrist_z), tool up."""
+    """Shoulder, elbow, wrist-1 angles of the cane tip: elbow up, wrist joint at (reach, wrist_z), tool up.
 
-    def residual(x: np.ndarray) -> list[float]:
-        q = np.array([math.pi, x[0], x[1], x[2], WRIST_2, 0.0])
-        links = link_poses(q)
-        return [
-            links["wrist_1_link"][0, 3] - reach,
-            links["wrist_1_link"][2, 3] - wrist_z,
-            links["flange"][2, 2] - 1.0,
-        ]
-
-    # Start from an elbow-up guess that varies smoothly with the reach (found by continuation).
-    s = min(max((reach - 0.5) / 0.6, 0.0), 1.0)
-    guess = (-0.87 + 0.6 * s, 2.26 - 1.52 * s, 0.18 + 0.92 * s)
-    x, cost = _solve(residual, guess)
-    elbow = link_poses(np.array([math.pi, *x, WRIST_2, 0.0]))["forearm_link"][:3, 3]
-    line = SHOULDER_Z + (wrist_z - SHOULDER_Z) * elbow[0] / reach  # shoulder-to-wrist line under the elbow
-    if cost > 1e-10 or elbow[2] < line + 0.02:
+    In closed form: the wrist joint's place depends on the shoulder and elbow alone (a planar
+    two-link arm of the upper arm and forearm), and the tool points up when the three angles
+    sum to 90 degrees. (A least-squares solve cost 2.4 ms; hover searches make hundreds.)
+    """
+    a2, a3 = rm.DH_A[1], rm.DH_A[2]
+    x, y = -reach, wrist_z - SHOULDER_Z
+    c = (x * x + y * y - a2 * a2 - a3 * a3) / (2 * a2 * a3)
+    if abs(c) > 1.0:
+        raise ValueError(f"no tip shape has the wrist at reach {reach} m, height {wrist_z} m")
+    elbow = math.acos(c)  # the elbow-up branch
+    shoulder = math.remainder(
+        math.atan2(y, x) - math.atan2(a3 * math.sin(elbow), a2 + a3 * math.cos(elbow)), math.tau
+    )
+    wrist = math.pi / 2 - shoulder - elbow
+    joint = link_poses(np.array([math.pi, shoulder, elbow, wrist, WRIST_2, 0.0]))["forearm_link"][:3, 3]
+    line = SHOULDER_Z + (wrist_z - SHOULDER_Z) * joint[0] / reach  # shoulder-to-wrist line under the elbow
+    if joint[2] < line + 0.02:
         raise ValueError(f"no elbow-up tip shape has the wrist at reach {reach} m, height {wrist_z} m")
-    return tuple(float(v) for v in x)
+    return shoulder, elbow, wrist
 
 
 @dataclass(frozen=True)

@@ -115,3 +115,26 @@ def test_gaps_at_every_reach_take_one_cane_pass_a_gap_at_one_reach_a_tip():
     cov.covered[:] = True
     cov.covered[(np.abs(cov.phi - 0.1) < 0.05) & (np.abs(cov.r - 0.86) < 0.04)] = False  # one reach
     assert cov.next_pass(shapes, 0.0, by_rate=True).shape.kind == "tip"
+
+
+def test_a_tip_shape_puts_the_wrist_where_asked_elbow_up_and_the_tool_up():
+    from robots.frames import link_poses
+
+    solved = 0
+    for reach in np.arange(0.45, 1.2, 0.05):
+        for wrist_z in (0.085, 0.15, 0.3, 0.45):
+            shape = ArmShape("tip", float(reach), wrist_z)
+            try:
+                q = shape.pose(math.pi)
+            except ValueError:
+                continue  # out of reach, or only elbow-down
+            links = link_poses(q)
+            assert links["wrist_1_link"][0, 3] == pytest.approx(reach, abs=1e-9)
+            assert links["wrist_1_link"][2, 3] == pytest.approx(wrist_z, abs=1e-9)
+            assert links["flange"][2, 2] == pytest.approx(1.0, abs=1e-12)
+            elbow = links["forearm_link"][:3, 3]
+            shoulder_z = links["upper_arm_link"][2, 3]
+            under = shoulder_z + (wrist_z - shoulder_z) * elbow[0] / reach  # the shoulder-wrist line
+            assert elbow[2] > under  # elbow up
+            solved += 1
+    assert solved >= 40

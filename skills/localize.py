@@ -105,7 +105,8 @@ class LocalizeParams(BaseModel):
     budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
     crowding_tolerance_m: float = Field(0.005, ge=0.0)  # into the 1 cm margin kept around others
     max_crowding_m: float = Field(0.05, ge=0.0)  # into a hypothesis not localized yet (its extent is a guess)
-    tip_top_speed_m_s: float = Field(0.05, gt=0.0)  # the gripper's soft bottom onto a top (a glass: 8 N)
+    # The gripper's soft bottom onto a top: fragile seed 24's glass felt 6 N at 3 cm/s, broke (16 N) at 5.
+    tip_top_speed_m_s: float = Field(0.03, gt=0.0)
     landing_step_m: float = Field(0.05, gt=0.0)  # apart along the doubtful line, looking for a top
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it

@@ -202,8 +202,7 @@ def run_episode(
                 time.sleep(episode.robot.control_dt)
         results = _blackboard_results(episode.task.namespace)
         verdict = episode.judge.evaluate()
-        felt = results.get("contacts", [])
-        verdict["contacts"] = episode.judge.label_contacts([c.as_dict() for c in felt])
+        verdict["contacts"] = episode.judge.label_contacts(felt_contacts(results))
         believed = [h.as_dict() for h in results.get("hypotheses") or [] if hasattr(h, "as_dict")]
         verdict["hypotheses"] = episode.judge.match_hypotheses(believed)
         outcome, reason, extra = episode.task.evaluate(verdict, results, status)
@@ -236,6 +235,12 @@ def run_episode(
 class _BudgetSpentError(Exception):
     def __init__(self, budget: float) -> None:
         super().__init__(f"robot time budget of {budget:g} s spent")
+
+
+def felt_contacts(results: dict[str, Any]) -> list[dict]:
+    """Every look's contacts (clear_table's final look keeps its own key), in the order felt."""
+    felt = [c.as_dict() for key, cs in results.items() if key.endswith("contacts") for c in cs or []]
+    return sorted(felt, key=lambda c: c["time_s"])
 
 
 def _blackboard_results(namespace: str) -> dict[str, Any]:

@@ -111,3 +111,19 @@ def test_tick_tree_ticks_and_visits_like_py_trees() -> None:
         assert ours[0].root.status == theirs[0].root.status
     assert ours[1].names == theirs[1].names and ours[2].names == theirs[2].names
     assert ours[0].count == theirs[0].count == 5
+
+
+def test_the_report_lists_the_contacts_of_every_look_in_the_order_felt() -> None:
+    from dataclasses import dataclass
+
+    from tasks.episode import felt_contacts
+
+    @dataclass
+    class Felt:
+        time_s: float
+
+        def as_dict(self) -> dict:
+            return {"time_s": self.time_s}
+
+    results = {"contacts": [Felt(1.0), Felt(5.0)], "final_contacts": [Felt(3.0)], "probe_touches": [7]}
+    assert [c["time_s"] for c in felt_contacts(results)] == [1.0, 3.0, 5.0]

@@ -23,17 +23,25 @@ def _clean_blackboard():
     py_trees.blackboard.Blackboard.clear()
 
 
+def _as_a_sweep_leaves_it(obj) -> tuple[np.ndarray, Hypothesis]:
+    """The object's true centre, and a hypothesis where a sweep would have left it.
+
+    Set up from the truth (tests may): 4 cm off along the arm (pads are long) and 1.5 cm
+    across, with that doubt, as an unknown shape.
+    """
+    centre = np.array(obj.initial_position[:2])
+    radial = centre / np.linalg.norm(centre)
+    guess = centre + 0.04 * radial + 0.015 * np.array([-radial[1], radial[0]])
+    h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 2, (0.1, 0.03), tuple(radial))
+    return centre, h
+
+
 def test_probing_a_box_recovers_its_position_size_yaw_and_height(tmp_path):
     scn = scenario(tmp_path, [BOX], region=(0.69, 0.71, -0.01, 0.01), budget=150)
     episode = started(scn)
     try:
         box = episode.judge.world.objects[0]
-        centre = np.array(box.initial_position[:2])
-        radial = centre / np.linalg.norm(centre)
-        # Set up from the truth (tests may): where a sweep would have left it, 4 cm off along the
-        # arm (pads are long) and 1.5 cm across, with that doubt, as an unknown shape.
-        guess = centre + 0.04 * radial + 0.015 * np.array([-radial[1], radial[0]])
-        h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 2, (0.1, 0.03), tuple(radial))
+        centre, h = _as_a_sweep_leaves_it(box)
         key = "/explore/hypotheses"
         root = py_trees.composites.Sequence(
             "Probe",
@@ -124,10 +132,7 @@ def test_the_gripper_lands_on_a_glass_top_gently_and_measures_its_height(tmp_pat
     episode = started(scn)
     try:
         glass = episode.judge.world.objects[0]
-        centre = np.array(glass.initial_position[:2])
-        radial = centre / np.linalg.norm(centre)
-        guess = centre + 0.04 * radial + 0.015 * np.array([-radial[1], radial[0]])
-        h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 2, (0.1, 0.03), tuple(radial))
+        _, h = _as_a_sweep_leaves_it(glass)
         key = "/explore/hypotheses"
         localize = LocalizeHypotheses("Localize", workcell(scn))
         root = py_trees.composites.Sequence(

@@ -82,6 +82,15 @@ class CoverageMap:
         cos = np.clip((r * r + rho * rho - w * w) / (2 * r * np.maximum(rho, 1e-6)), -1.0, 1.0)
         return ok, np.where(ok, np.arccos(cos), -1.0)
 
+    def _mark(self, hit: np.ndarray, strict: bool) -> int:
+        """Strict: the cells are free (no object centre there at all); else covered. The newly covered."""
+        if strict:
+            self.free |= hit
+            return 0
+        new = int((hit & ~self.covered).sum())
+        self.covered |= hit
+        return new
+
     def mark_sweep(self, shape: ArmShape, pan_a: float, pan_b: float) -> int:
         """Cover what the shape's low discs passed over while the base turned from pan_a to pan_b."""
         new = 0
@@ -93,11 +102,7 @@ class CoverageMap:
             ok, half = self._reach(shape, strict)
             rel = np.remainder(self.phi[:, None] - fp.phi[None, :] - lo + math.pi, math.tau) - math.pi
             hit = (ok & (rel >= -half) & (rel <= (hi - lo) + half)).any(axis=1)
-            if strict:
-                self.free |= hit
-            else:
-                new = int((hit & ~self.covered).sum())
-                self.covered |= hit
+            new += self._mark(hit, strict)
         return new
 
     def mark_reaches(self, shapes: list[ArmShape], pan: float) -> int:
@@ -117,11 +122,7 @@ class CoverageMap:
                 discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
                 d = np.linalg.norm(cells[:, None, :] - discs[None, :, :], axis=2)
                 hit |= (d <= fp.width[None, :]).any(axis=1)
-            if strict:
-                self.free |= hit
-            else:
-                new = int((hit & ~self.covered).sum())
-                self.covered |= hit
+            new += self._mark(hit, strict)
         return new
 
     def mark_band(self, start: np.ndarray, stop: np.ndarray, half_width: float) -> int:
@@ -143,11 +144,7 @@ class CoverageMap:
             r = self.params.object_min_half_width
             grow = max(0.0, r - FREE_MARGIN_M) if strict else r
             hit = (along >= 0.0) & (along <= length + grow) & (across <= half_width + grow)
-            if strict:
-                self.free |= hit
-            else:
-                new = int((hit & ~self.covered).sum())
-                self.covered |= hit
+            new += self._mark(hit, strict)
         return new
 
     def explain(self, points: list[tuple[float, float, float]]) -> None:

@@ -56,7 +56,7 @@ from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import bin_obstacles, table_obstacle
 from skills.motion.planner import plan, plan_to_pose
 from skills.motion.timing import JointTrajectory
-from skills.move import REST_SPEED
+from skills.move import still_moving
 from skills.probe import FootprintFit, Support, Touch, down_pose, fit_footprint, taxel_offset
 from skills.sweep import speed_scale, timed
 from skills.sweep_plan import ArmShape, footprint, heading, hover_shape, pan_for
@@ -1267,14 +1267,12 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 return Status.RUNNING
             self._result = _Result(False, "", snap, 0.0)
         else:
+            waiting = still_moving(snap, self._motion_id)
+            if waiting is Status.FAILURE:
+                self.feedback_message = f"protective stop: {snap.motion.reason}"
+            if waiting is not None:
+                return waiting
             motion = snap.motion
-            if motion.motion_id != self._motion_id or motion.state is MotionState.MOVING:
-                return Status.RUNNING
-            if motion.state is MotionState.PROTECTIVE_STOP:
-                self.feedback_message = f"protective stop: {motion.reason}"
-                return Status.FAILURE
-            if motion.state is MotionState.GUARD_STOP and np.max(np.abs(snap.qd)) > REST_SPEED:
-                return Status.RUNNING
             touched = motion.state is MotionState.GUARD_STOP
             self._result = _Result(touched, motion.reason, snap, self._step.speed_m_s)
         return Status.RUNNING if self._advance() else Status.SUCCESS

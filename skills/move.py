@@ -20,7 +20,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from robots.robot import Robot
-from robots.snapshot import MotionState
+from robots.snapshot import MotionState, Snapshot
 from skills.guards import GuardSpec, make_guard
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
@@ -28,6 +28,24 @@ from skills.motion.planner import plan, plan_to_pose
 from skills.motion.timing import JointTrajectory, time_path
 
 REST_SPEED = 0.02  # rad/s: below this on every joint the arm counts as at rest
+
+
+def still_moving(snap: Snapshot, motion_id: int) -> Status | None:
+    """Where motion `motion_id` stands, for a behaviour stepping through motions.
+
+    RUNNING while it moves (or has not started, or a guard stop is still braking), FAILURE
+    on a protective stop, None once it has ended with the arm at rest.
+    """
+    motion = snap.motion
+    if motion.motion_id != motion_id or motion.state is MotionState.MOVING:
+        return Status.RUNNING
+    if motion.state is MotionState.PROTECTIVE_STOP:
+        return Status.FAILURE
+    if motion.state is MotionState.GUARD_STOP and np.max(np.abs(snap.qd)) > REST_SPEED:
+        return Status.RUNNING
+    return None
+
+
 NOT_STARTED = "not_started"
 
 

@@ -38,7 +38,7 @@ from skills.contact import Contact, estimate_contact, pad_motion
 from skills.coverage import CoverageMap
 from skills.guards import GuardSpec, make_guard
 from skills.motion.timing import JointTrajectory, time_path
-from skills.move import REST_SPEED
+from skills.move import still_moving
 from skills.sweep_plan import (
     ArmShape,
     SweepParams,
@@ -497,15 +497,12 @@ class SweepTable(py_trees.behaviour.Behaviour):
             self.feedback_message = "nothing to sweep"
             return Status.SUCCESS
         snap = robot.sense()
-        motion = snap.motion
-        if motion.motion_id != self._motion_id or motion.state is MotionState.MOVING:
-            return Status.RUNNING
-        if motion.state is MotionState.PROTECTIVE_STOP:
-            self.feedback_message = f"protective stop: {motion.reason}"
-            return Status.FAILURE
-        if motion.state is MotionState.GUARD_STOP:
-            if np.max(np.abs(snap.qd)) > REST_SPEED:
-                return Status.RUNNING
+        waiting = still_moving(snap, self._motion_id)
+        if waiting is Status.FAILURE:
+            self.feedback_message = f"protective stop: {snap.motion.reason}"
+        if waiting is not None:
+            return waiting
+        if snap.motion.state is MotionState.GUARD_STOP:
             self._record(snap)
         return Status.RUNNING if self._start_next() else Status.SUCCESS
 

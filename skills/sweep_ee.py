@@ -56,7 +56,7 @@ from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import table_obstacle
 from skills.motion.planner import plan_to_pose
-from skills.move import REST_SPEED
+from skills.move import still_moving
 from skills.sweep import _explained_by, timed
 from skills.sweep_plan import SweepParams
 from skills.workcell import Workcell
@@ -819,14 +819,12 @@ class EndEffectorSweep(py_trees.behaviour.Behaviour):
         if self._step is None:
             return Status.SUCCESS
         snap = robot.sense()
+        waiting = still_moving(snap, self._motion_id)
+        if waiting is Status.FAILURE:
+            self.feedback_message = f"protective stop: {snap.motion.reason}"
+        if waiting is not None:
+            return waiting
         motion = snap.motion
-        if motion.motion_id != self._motion_id or motion.state is MotionState.MOVING:
-            return Status.RUNNING
-        if motion.state is MotionState.PROTECTIVE_STOP:
-            self.feedback_message = f"protective stop: {motion.reason}"
-            return Status.FAILURE
-        if motion.state is MotionState.GUARD_STOP and np.max(np.abs(snap.qd)) > REST_SPEED:
-            return Status.RUNNING
         self._result = (motion.state is MotionState.GUARD_STOP, motion.reason, snap)
         return Status.RUNNING if self._advance() else Status.SUCCESS
 

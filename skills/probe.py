@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -109,12 +110,12 @@ def _rect_distance(points: np.ndarray, cx: float, cy: float, ha: float, hb: floa
     return outside + inside
 
 
-def _rect_support(normal: np.ndarray, cx: float, cy: float, ha: float, hb: float, yaw: float) -> float:
-    """The rectangle's least extent along a direction: min over its outline of p . normal."""
+def _rect_support(normals: np.ndarray, cx: float, cy: float, ha: float, hb: float, yaw: float) -> np.ndarray:
+    """The rectangle's least extent along each direction (rows): min over its outline of p . normal."""
     c, s = math.cos(yaw), math.sin(yaw)
-    along = abs(normal[0] * c + normal[1] * s)
-    across = abs(-normal[0] * s + normal[1] * c)
-    return float(cx * normal[0] + cy * normal[1] - ha * along - hb * across)
+    along = np.abs(normals[:, 0] * c + normals[:, 1] * s)
+    across = np.abs(-normals[:, 0] * s + normals[:, 1] * c)
+    return cx * normals[:, 0] + cy * normals[:, 1] - ha * along - hb * across
 
 
 SPAN_MARGIN_M = 0.02  # a rectangle's side may exceed the touches' widest spread by this much
@@ -127,8 +128,17 @@ def fit_footprint(
     """The circle or rectangle that best explains the touches and supports (three or more in all).
 
     A touch far off the fitted outline (a finger that met something else) is dropped and
-    the fit repeated, while five or more touches remain.
+    the fit repeated, while five or more touches remain. Localization asks again of the
+    same touches before each turn of the fingers: the answer is remembered.
     """
+    guess = (float(center_guess[0]), float(center_guess[1]))
+    return _fit_footprint(tuple(touches), guess, tuple(supports or ()))
+
+
+@lru_cache(maxsize=256)
+def _fit_footprint(
+    touches: tuple[Touch, ...], center_guess: tuple[float, float], supports: tuple[Support, ...]
+) -> FootprintFit | None:
     kept = list(touches)
     fit = _fit(kept, center_guess, supports)
     for _ in range(2):
@@ -184,10 +194,7 @@ def _fit(
 
         def rect(x: np.ndarray) -> np.ndarray:
             on = _rect_distance(pts, x[0], x[1], abs(x[2]), abs(x[3]), x[4])
-            side = [
-                _rect_support(n, x[0], x[1], abs(x[2]), abs(x[3]), x[4]) - o
-                for n, o in zip(normals, offsets, strict=True)
-            ]
+            side = _rect_support(normals, x[0], x[1], abs(x[2]), abs(x[3]), x[4]) - offsets
             return np.concatenate([on, side])
 
         sol = least_squares(rect, (*guess, ha0, hb0, yaw0), loss="soft_l1", f_scale=0.003)

@@ -191,6 +191,19 @@ def _decimate(path: np.ndarray, base: np.ndarray, tol_m: float = 0.002) -> np.nd
     return path[kept]
 
 
+def wrist_turn(q5: float, turn: float) -> float:
+    """Wrist 3's goal for a turn of the tool about its axis, within the joint's stops.
+
+    Wrist 3 turns 360 deg each way: where the short way passes a stop, the turn goes round
+    the other way (seed 19 left it past -2 pi, and every straight line from there was a
+    branch jump).
+    """
+    goal = q5 + turn
+    if not rm.LOWER_LIMIT[5] <= goal <= rm.UPPER_LIMIT[5]:
+        goal -= math.copysign(math.tau, goal)
+    return goal
+
+
 def _pad_speed_scale(path: np.ndarray, speed_m_s: float) -> float:
     """The time_path scale that keeps every pad below speed_m_s along a joint path."""
     scales = [speed_scale(a, b, speed_m_s) for a, b in itertools.pairwise(path)]
@@ -1129,7 +1142,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             # of that turn against the world's depends on the branch: take the one that lands.
             for sign in (1.0, -1.0):
                 goal = q.copy()
-                goal[5] += sign * turn
+                goal[5] = wrist_turn(q[5], sign * turn)
                 tool = fk(goal, rm.TOOL_OFFSET, self._base())
                 if (
                     abs(

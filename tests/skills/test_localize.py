@@ -5,10 +5,12 @@ import math
 import numpy as np
 import py_trees
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from skills.calibrate import CalibrateSkin
 from skills.hypothesis import Hypothesis
-from skills.localize import LocalizeHypotheses
+from skills.localize import LocalizeHypotheses, wrist_turn
 from skills.probe import Support, Touch, fit_footprint
 from tasks.episode import workcell
 from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
@@ -156,3 +158,14 @@ def test_the_gripper_lands_on_a_glass_top_gently_and_measures_its_height(tmp_pat
         assert not report["toppled"] and report["max_moved_m"] < 0.01
     finally:
         episode.client.disconnect()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    q5=st.floats(-2 * math.pi, 2 * math.pi),
+    turn=st.floats(-math.pi, math.pi),
+)
+def test_a_wrist_turn_stays_within_the_stops_and_turns_the_tool_as_asked(q5: float, turn: float) -> None:
+    goal = wrist_turn(q5, turn)
+    assert -2 * math.pi <= goal <= 2 * math.pi
+    assert math.remainder(goal - (q5 + turn), math.tau) == pytest.approx(0.0, abs=1e-9)

@@ -409,7 +409,15 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             yield from self._line_to(
                 np.array([*centre, z_probe]), p.return_speed_m_s, "off the top", off, check=False
             )
-        for k, turn in enumerate(order):
+
+        def turns() -> Iterator[float]:
+            yield from order
+            # A box near 45 deg to every closing direction so far offers the fingers its corners
+            # only, as a circle would: one more direction, into the widest gap, meets a face.
+            if p.directions >= 3 and _round_in_doubt(fit_footprint(touches, tuple(centre), supports)):
+                yield _widest_gap(order)
+
+        for k, turn in enumerate(turns()):
             if self._over_budget():
                 break
             yaw = yaw0 + turn
@@ -1352,6 +1360,34 @@ def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard
         return guard(snap) if guard is not None else None
 
     return check
+
+
+ROUND_DOUBT_RMS_M = 0.0008  # a circle fitting worse than this (cylinders: 0.3-1.0 mm) ...
+ROUND_DOUBT_RATIO = 1.25  # ... and a rectangle fitting about as well may be a box
+
+
+def _round_in_doubt(fit: FootprintFit | None) -> bool:
+    """Whether a circle was chosen that fits the touches about as well as a rectangle does.
+
+    Boxes at 41-44 deg to the closing directions (seeds 12, 31) fitted 1.3-3.3 mm as circles
+    and within 0.8 times that as rectangles, cylinders 0.3-1.0 mm and at least 1.6 times
+    worse as rectangles; the boxes were taken for 8.5 cm cylinders, the grasp closed on
+    two corners and the box slipped out on the carry.
+    """
+    return (
+        fit is not None
+        and fit.shape == "cylinder"
+        and fit.rms > ROUND_DOUBT_RMS_M
+        and fit.rms_other < ROUND_DOUBT_RATIO * fit.rms
+    )
+
+
+def _widest_gap(turns: list[float]) -> float:
+    """The closing direction halfway across the widest gap between those tried (mod 180 deg)."""
+    angles = sorted(t % math.pi for t in turns)
+    gaps = [(b - a, a) for a, b in itertools.pairwise([*angles, angles[0] + math.pi])]
+    width, start = max(gaps)
+    return start + width / 2
 
 
 def _doubt_across(h: Hypothesis, v: np.ndarray) -> float:

@@ -16,6 +16,7 @@ Touch points scatter by about half a millimetre (stopping and taxel spread).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -140,16 +141,21 @@ def _fit_footprint(
     touches: tuple[Touch, ...], center_guess: tuple[float, float], supports: tuple[Support, ...]
 ) -> FootprintFit | None:
     kept = list(touches)
-    fit = _fit(kept, center_guess, supports)
+    fit, other = _fit(kept, center_guess, supports)
     for _ in range(2):
         if fit is None or len(kept) < 5:
             break
-        off = _outline_distance(fit, np.array([t.point for t in kept]))
+        # An outlier for both shapes: a touch far off the circle may be a box's face (seed 31's
+        # square box lost the touches that told it from a circle, and was grasped by two corners).
+        pts = np.array([t.point for t in kept])
+        off = _outline_distance(fit, pts)
+        if other is not None:
+            off = np.minimum(off, _outline_distance(other, pts))
         worst = int(np.argmax(off))
         if off[worst] <= OUTLIER_M:
             break
         kept.pop(worst)
-        fit = _fit(kept, center_guess, supports)
+        fit, other = _fit(kept, center_guess, supports)
     return fit
 
 
@@ -162,12 +168,17 @@ def _outline_distance(fit: FootprintFit, pts: np.ndarray) -> np.ndarray:
 
 
 def _fit(
-    touches: list[Touch], center_guess: tuple[float, float], supports: list[Support] | None = None
-) -> FootprintFit | None:
-    """One circle-or-rectangle fit of all the touches and supports."""
-    supports = supports or []
+    touches: list[Touch], center_guess: tuple[float, float], supports: Sequence[Support] = ()
+) -> tuple[FootprintFit | None, FootprintFit | None]:
+    """One circle-or-rectangle fit of all the touches and supports: the chosen shape and the other.
+
+    A finger pad's face is flat and square to its motion: where it stopped, the whole
+    outline lies beyond it (a support), which tells a box's corner from a circle's side.
+    """
     if len(touches) + len(supports) < 3 or len(touches) < 2:
-        return None
+        return None, None
+    faces = [Support(t.direction, float(np.dot(t.point, t.direction))) for t in touches if any(t.direction)]
+    supports = [*supports, *faces]
     pts = np.array([t.point for t in touches], dtype=float)
     normals = np.array([s.normal for s in supports], dtype=float).reshape(-1, 2)
     offsets = np.array([s.offset for s in supports], dtype=float)
@@ -204,10 +215,14 @@ def _fit(
         if best is None or rms < best[0]:
             best = (rms, sol.x)
     rms_b, xb = best if best is not None else (math.inf, None)
-    if xb is not None and rms_b < BOX_RATIO * rms_c and rms_c > ROUND_RMS_M and len(touches) >= 4:
-        ha, hb, yaw = abs(xb[2]), abs(xb[3]), math.remainder(xb[4], math.pi)
-        if ha < hb:  # the footprint's x is its longer side
-            ha, hb, yaw = hb, ha, math.remainder(yaw + math.pi / 2, math.pi)
-        return FootprintFit("box", (float(xb[0]), float(xb[1])), (2 * ha, 2 * hb), yaw, rms_b, rms_c)
     d = 2 * abs(float(circ.x[2]))
-    return FootprintFit("cylinder", (float(circ.x[0]), float(circ.x[1])), (d, d), 0.0, rms_c, rms_b)
+    cylinder = FootprintFit("cylinder", (float(circ.x[0]), float(circ.x[1])), (d, d), 0.0, rms_c, rms_b)
+    if xb is None:
+        return cylinder, None
+    ha, hb, yaw = abs(xb[2]), abs(xb[3]), math.remainder(xb[4], math.pi)
+    if ha < hb:  # the footprint's x is its longer side
+        ha, hb, yaw = hb, ha, math.remainder(yaw + math.pi / 2, math.pi)
+    box = FootprintFit("box", (float(xb[0]), float(xb[1])), (2 * ha, 2 * hb), yaw, rms_b, rms_c)
+    if rms_b < BOX_RATIO * rms_c and rms_c > ROUND_RMS_M and len(touches) >= 4:
+        return box, cylinder
+    return cylinder, box

@@ -38,8 +38,14 @@ def _as_a_sweep_leaves_it(obj) -> tuple[np.ndarray, Hypothesis]:
     return centre, h
 
 
-def test_probing_a_box_recovers_its_position_size_yaw_and_height(tmp_path):
-    scn = scenario(tmp_path, [BOX], region=(0.69, 0.71, -0.01, 0.01), budget=150)
+# A square box 25-35 deg off every closing direction shows the fingers only corners, as
+# a circle would (two of fifty clear_table episodes took one for an 8.5 cm cylinder).
+SQUARE = "{name: box, shape: box, size: [0.06, 0.06, 0.18], yaw_deg: 24, mass: 0.25, friction: 0.9}"
+
+
+@pytest.mark.parametrize("box", [BOX, SQUARE], ids=["box", "square"])
+def test_probing_a_box_recovers_its_position_size_yaw_and_height(tmp_path, box):
+    scn = scenario(tmp_path, [box], region=(0.69, 0.71, -0.01, 0.01), budget=150)
     episode = started(scn)
     try:
         box = episode.judge.world.objects[0]

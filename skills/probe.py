@@ -167,6 +167,62 @@ def _outline_distance(fit: FootprintFit, pts: np.ndarray) -> np.ndarray:
     )
 
 
+def circle_residuals(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """A circle (cx, cy, r): the points' distances off it, then how far each support misses it."""
+    on = np.hypot(pts[:, 0] - x[0], pts[:, 1] - x[1]) - x[2]
+    side = normals @ x[:2] - abs(x[2]) - offsets
+    return np.concatenate([on, side])
+
+
+def circle_jacobian(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """d circle_residuals / dx, in closed form (numerical differences cost six times the work)."""
+    d = pts - x[:2]
+    dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
+    on = np.column_stack([-d[:, 0] / dist, -d[:, 1] / dist, -np.ones(len(pts))])
+    side = np.column_stack([normals, np.full(len(normals), -np.sign(x[2]) if x[2] else -1.0)])
+    return np.vstack([on, side])
+
+
+def rect_residuals(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """A rectangle (cx, cy, a, b, yaw): the points' signed distances off it, then the supports'."""
+    on = _rect_distance(pts, x[0], x[1], abs(x[2]), abs(x[3]), x[4])
+    side = _rect_support(normals, x[0], x[1], abs(x[2]), abs(x[3]), x[4]) - offsets
+    return np.concatenate([on, side])
+
+
+def rect_jacobian(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """d rect_residuals / dx, in closed form (piecewise: outside a corner, a side, or inside)."""
+    cx, cy, a, b, yaw = x
+    c, s = math.cos(yaw), math.sin(yaw)
+    sa, sb = (1.0 if a >= 0 else -1.0), (1.0 if b >= 0 else -1.0)
+    d = pts - (cx, cy)
+    u = d[:, 0] * c + d[:, 1] * s
+    v = -d[:, 0] * s + d[:, 1] * c
+    su, sv = np.sign(u), np.sign(v)
+    zero = np.zeros(len(pts))
+    # dX, dY by (cx, cy, a, b, yaw), where X = |u| - |a| and Y = |v| - |b|
+    dx = np.column_stack([-su * c, -su * s, np.full(len(pts), -sa), zero, su * v])
+    dy = np.column_stack([sv * s, -sv * c, zero, np.full(len(pts), -sb), -sv * u])
+    big_x, big_y = np.abs(u) - abs(a), np.abs(v) - abs(b)
+    px, py = np.maximum(big_x, 0.0), np.maximum(big_y, 0.0)
+    out = np.hypot(px, py)
+    outside = out > 0.0
+    on = np.where((big_x >= big_y)[:, None], dx, dy)  # inside: the nearer side
+    on[outside] = (px[outside, None] * dx[outside] + py[outside, None] * dy[outside]) / out[outside, None]
+    along = normals[:, 0] * c + normals[:, 1] * s
+    across = -normals[:, 0] * s + normals[:, 1] * c
+    side = np.column_stack(
+        [
+            normals[:, 0],
+            normals[:, 1],
+            -sa * np.abs(along),
+            -sb * np.abs(across),
+            -abs(a) * np.sign(along) * across + abs(b) * np.sign(across) * along,
+        ]
+    )
+    return np.vstack([on, side])
+
+
 def _fit(
     touches: list[Touch], center_guess: tuple[float, float], supports: Sequence[Support] = ()
 ) -> tuple[FootprintFit | None, FootprintFit | None]:
@@ -184,14 +240,12 @@ def _fit(
     offsets = np.array([s.offset for s in supports], dtype=float)
     guess = np.asarray(center_guess, dtype=float)
 
-    def circle(x: np.ndarray) -> np.ndarray:
-        on = np.hypot(pts[:, 0] - x[0], pts[:, 1] - x[1]) - x[2]
-        side = normals @ x[:2] - abs(x[2]) - offsets
-        return np.concatenate([on, side])
-
+    data = (pts, normals, offsets)
     r0 = float(np.mean(np.linalg.norm(pts - guess, axis=1)))
-    circ = least_squares(circle, (*guess, r0), loss="soft_l1", f_scale=0.003)
-    rms_c = float(np.sqrt(np.mean(circle(circ.x) ** 2)))
+    circ = least_squares(
+        circle_residuals, (*guess, r0), jac=circle_jacobian, args=data, loss="soft_l1", f_scale=0.003
+    )
+    rms_c = float(np.sqrt(np.mean(circle_residuals(circ.x, *data) ** 2)))
 
     # Touches on two facing sides alone leave a rectangle free to grow along them: no side may
     # reach much beyond the touches' spread (the probes went all round the object).
@@ -202,14 +256,15 @@ def _fit(
         rel = pts - guess
         ha0 = float(np.max(np.abs(rel @ (c, s))))
         hb0 = float(np.max(np.abs(rel @ (-s, c))))
-
-        def rect(x: np.ndarray) -> np.ndarray:
-            on = _rect_distance(pts, x[0], x[1], abs(x[2]), abs(x[3]), x[4])
-            side = _rect_support(normals, x[0], x[1], abs(x[2]), abs(x[3]), x[4]) - offsets
-            return np.concatenate([on, side])
-
-        sol = least_squares(rect, (*guess, ha0, hb0, yaw0), loss="soft_l1", f_scale=0.003)
-        rms = float(np.sqrt(np.mean(rect(sol.x) ** 2)))
+        sol = least_squares(
+            rect_residuals,
+            (*guess, ha0, hb0, yaw0),
+            jac=rect_jacobian,
+            args=data,
+            loss="soft_l1",
+            f_scale=0.003,
+        )
+        rms = float(np.sqrt(np.mean(rect_residuals(sol.x, *data) ** 2)))
         if 2 * max(abs(sol.x[2]), abs(sol.x[3])) > span + SPAN_MARGIN_M:
             continue
         if best is None or rms < best[0]:

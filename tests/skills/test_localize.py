@@ -7,11 +7,20 @@ import py_trees
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import approx_fprime
 
 from skills.calibrate import CalibrateSkin
 from skills.hypothesis import Hypothesis
 from skills.localize import LocalizeHypotheses, wrist_turn
-from skills.probe import Support, Touch, fit_footprint
+from skills.probe import (
+    Support,
+    Touch,
+    circle_jacobian,
+    circle_residuals,
+    fit_footprint,
+    rect_jacobian,
+    rect_residuals,
+)
 from tasks.episode import workcell
 from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
 
@@ -175,3 +184,21 @@ def test_a_wrist_turn_stays_within_the_stops_and_turns_the_tool_as_asked(q5: flo
     goal = wrist_turn(q5, turn)
     assert -2 * math.pi <= goal <= 2 * math.pi
     assert math.remainder(goal - (q5 + turn), math.tau) == pytest.approx(0.0, abs=1e-9)
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_the_fits_closed_form_jacobians_match_numerical_differences(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(0.0, 0.04, (6, 2))
+    normals = rng.normal(size=(3, 2))
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    offsets = rng.normal(0.0, 0.03, 3)
+    circle = np.array([*rng.normal(0.0, 0.01, 2), rng.uniform(0.02, 0.05)])
+    rect = np.array([*rng.normal(0.0, 0.01, 2), *rng.uniform(0.02, 0.05, 2), rng.uniform(-3.0, 3.0)])
+    for residuals, jacobian, x in (
+        (circle_residuals, circle_jacobian, circle),
+        (rect_residuals, rect_jacobian, rect),
+    ):
+        numerical = approx_fprime(x, residuals, 1e-9, pts, normals, offsets)
+        np.testing.assert_allclose(jacobian(x, pts, normals, offsets), numerical, atol=1e-4)

@@ -86,7 +86,9 @@ class LocalizeParams(BaseModel):
     directions: int = Field(3, ge=1, le=8)  # closing-axis directions: along, across, then diagonals
     max_half_width: float = Field(0.06, gt=0.0)  # the size class
     min_half_width: float = Field(0.02, gt=0.0)
-    approach_speed_m_s: float = Field(0.5, gt=0.0)  # planned moves above everything expected
+    # Planned moves above everything expected, at the pads' fastest point (a path's slowest piece
+    # sets it: cane tip to gripper down turns the wrist, once 8.5 s at 0.5 m/s).
+    approach_speed_m_s: float = Field(1.0, gt=0.0)
     pad_speed_m_s: float = Field(0.07, gt=0.0)  # a soft pad towards an object (the sweep's speed)
     lower_speed_m_s: float = Field(0.15, gt=0.0)  # landing the cane tip beside an object
     free_lower_speed_m_s: float = Field(0.35, gt=0.0)  # ... where the sweeps found the ground free
@@ -1174,9 +1176,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             self._probe_world, self._robot_q(), pose, keep_orientation=False, gripper_width=snap.gripper_width
         )
         if len(line.path) >= 2:
-            yield _Move(
-                "turn", line.path, self.params.return_speed_m_s, GuardSpec(ALL_PADS, wrench_force_n=15.0)
-            )
+            # Few waypoints, as for any tool line: through every IK step the timing stopped and
+            # went (seed 10: a quarter turn of the wrist in 6.1 s instead of about 1).
+            path = _decimate(line.path, self._base())
+            yield _Move("turn", path, self.params.return_speed_m_s, GuardSpec(ALL_PADS, wrench_force_n=15.0))
 
     def _line_to(
         self,

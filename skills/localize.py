@@ -60,6 +60,7 @@ from skills.move import still_moving
 from skills.probe import FootprintFit, Support, Touch, down_pose, fit_footprint, taxel_offset
 from skills.sweep import speed_scale, timed
 from skills.sweep_plan import ArmShape, footprint, heading, hover_shape, pan_for
+from skills.top_press import FINGER_END_BELOW_SENSOR, pressed_point
 from skills.workcell import Workcell
 
 FINGER_HANG = rm.FINGER_LENGTH - rm.FINGERTIP_PAD_SIZE[2] / 2  # TCP to the gripper body's bottom (m)
@@ -75,6 +76,10 @@ PAD9_LATERAL = 0.174  # pad 9's axis beside the arm's line in the cane-tip shape
 PAD9_RADIUS = rm.MODEL.pads[9].shape.size[0]
 PAD7_RIGHT = 0.045 - rm.MODEL.pads[7].shape.size[0]  # the forearm pad's right side beside the arm's line
 ALL_PADS = tuple(range(11))
+PRESS_M = 0.006  # pad 10 pressed at most this much further onto a top, for a firm wrench
+PRESS_N = 3.0  # ... until the wrench grew by this much (a glass takes 15 N)
+PRESS_SPEED_M_S = 0.01
+HOLD_S = 0.15  # the wrench averaged this long, still (9 control periods)
 
 
 class LocalizeParams(BaseModel):
@@ -133,6 +138,17 @@ class _Move:
 class _Grip:
     what: str
     width: float
+
+
+@dataclass
+class _Hold:
+    """Keep still for a while, averaging the wrist's wrench (a firm press, read against noise)."""
+
+    what: str
+    seconds: float
+
+
+_Step = _Move | _Grip | _Hold
 
 
 @dataclass
@@ -245,8 +261,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         self._robot: Robot | None = None
         self._world: CollisionModel | None = None
         self._probe_world: CollisionModel | None = None
-        self._steps: Iterator[_Move | _Grip] | None = None
-        self._step: _Move | _Grip | None = None
+        self._steps: Iterator[_Step] | None = None
+        self._step: _Step | None = None
+        self._hold_until = 0.0
+        self._held: list[np.ndarray] = []
         self._motion_id = -1
         self._result: _Result | None = None
         self._grip_since = 0.0
@@ -278,7 +296,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
     def _hypotheses(self) -> list[Hypothesis]:
         return list(self.bb.get("hypotheses") or []) if self.bb.exists("hypotheses") else []
 
-    def _plan(self) -> Iterator[_Move | _Grip]:
+    def _plan(self) -> Iterator[_Step]:
         # Nearest the base first: each one probed clears the way to those behind it.
         todo = sorted(
             (h for h in self._hypotheses() if not h.localized), key=lambda h: math.hypot(*h.position)
@@ -325,7 +343,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         assert self._robot is not None
         return self._robot.time - self._hypothesis_start > self.params.budget_s
 
-    def _localize(self, h: Hypothesis) -> Iterator[_Move | _Grip]:
+    def _localize(self, h: Hypothesis) -> Iterator[_Step]:
         """Probe one hypothesis; returns the refined hypothesis, or None if nothing was found."""
         p = self.params
         near = yield from self._near_side(h)
@@ -370,7 +388,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         top: float | None,
         yaw0: float,
         find_top: bool = False,
-    ) -> Iterator[_Move | _Grip]:
+    ) -> Iterator[_Step]:
         """Taxel straddles around centre in up to `directions` closing directions, then the fit.
 
         `top`: the top's z if something felt it; unknown, the fingers come down from above the
@@ -476,7 +494,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         known: list[Touch],
         beyond: float = -0.005,
         known_top: bool = True,
-    ) -> Iterator[_Move | _Grip]:
+    ) -> Iterator[_Step]:
         """Down to the probe height around centre, then a slide each way; the touches found.
 
         `known_top` False: the gripper's bottom may land on a top on the way down, as slowly as
@@ -505,7 +523,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 found.append(touch)
         return found
 
-    def _land_on_top(self, centre: np.ndarray, z_lowest: float) -> Iterator[_Move | _Grip]:
+    def _land_on_top(self, centre: np.ndarray, z_lowest: float) -> Iterator[_Step]:
         """From above everything, the open gripper down around centre until its soft bottom
         (pad 10) meets the top between the fingers; the top's z, or None (nothing felt).
 
@@ -607,6 +625,8 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         self, h: Hypothesis, fit: FootprintFit | None, centre: np.ndarray, height: float | None, n: int
     ) -> Hypothesis:
         height = float(height) if height is not None else h.height
+        if fit is not None and max(fit.size) > 2 * self.params.max_half_width + 0.02:
+            fit = None  # beyond the size class: touches no one outline explains (one a blip)
         if fit is None:  # too few touches for a shape: the near side and the top pin it down
             return h.with_(
                 position=(float(centre[0]), float(centre[1])),
@@ -630,7 +650,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         )
 
     # -- soft probes with the cane tip -----------------------------------------------------------
-    def _near_side(self, h: Hypothesis) -> Iterator[_Move | _Grip]:
+    def _near_side(self, h: Hypothesis) -> Iterator[_Step]:
         """Extend the cane tip along the line through h until pad 8 meets it.
 
         Returns (line direction u, the near side's offset along u, the pan), or None.
@@ -718,7 +738,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
     def _mid_half(self) -> float:
         return 0.5 * (self.params.min_half_width + self.params.max_half_width)
 
-    def _side(self, u: np.ndarray, s_in: float, guess: np.ndarray, turn: float) -> Iterator[_Move | _Grip]:
+    def _side(self, u: np.ndarray, s_in: float, guess: np.ndarray, turn: float) -> Iterator[_Step]:
         """Feel one side of the object across the line u with a small base turn.
 
         turn +1 (counter-clockwise): wrist pad 9, which lies along the arm 0.17 m to its left,
@@ -793,7 +813,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     worst = max(worst, float(-gap.min()))
         return worst
 
-    def _top(self, h: Hypothesis, u: np.ndarray, s_in: float, pan: float) -> Iterator[_Move | _Grip]:
+    def _top(self, h: Hypothesis, u: np.ndarray, s_in: float, pan: float) -> Iterator[_Step]:
         """Lower pad 8 onto the top just beyond the near side; the top's z, or None."""
         p = self.params
         shape = ArmShape("tip", s_in + p.min_half_width, p.tip_wrist_z)
@@ -814,7 +834,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         yield from self._tip_rise(pan)
         return top
 
-    def _tip_land(self, shape: ArmShape, pan: float) -> Iterator[_Move | _Grip]:
+    def _tip_land(self, shape: ArmShape, pan: float) -> Iterator[_Step]:
         """Over the tip shape's hover twin at pan, then lower into it; False if it landed on something."""
         hover = self._tip_hover(shape).pose(pan)
         if not (yield from self._joints_to(hover, "over")):
@@ -850,7 +870,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 return False
         return True
 
-    def _tip_rise(self, pan: float) -> Iterator[_Move | _Grip]:
+    def _tip_rise(self, pan: float) -> Iterator[_Step]:
         """Straight up from a cane-tip pose into its hover twin (the reach kept)."""
         q = self._robot_q()
         shape = self._tip_at(q)
@@ -870,7 +890,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         return hover_shape(shape, self._z_clear - self.workcell.table_height, 0.3)
 
     # -- from above: the fingertips --------------------------------------------------------------
-    def _from_above(self, h: Hypothesis) -> Iterator[_Move | _Grip]:
+    def _from_above(self, h: Hypothesis) -> Iterator[_Step]:
         """Localize h with the gripper alone, for an object the low arm cannot reach along any line.
 
         The gripper comes down slowly with its fingers wide open and closing across the line
@@ -917,13 +937,17 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return None if tried else h
         return (yield from self._fingers(h, hit, [], top, line_yaw))
 
-    def _body_top(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Move | _Grip]:
+    def _body_top(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Step]:
         """The open gripper lowered at point until pad 10's bottom meets a top: (top z, its centre).
 
-        Quickly down to the highest top there can be, then slowly to the lowest; the wrist's
-        wrench (pad 10 hangs on the gripper, beyond the sensor) stops it at the first touch,
-        and its torque says where under the flat bottom the top pressed: the top's centre,
-        to a few mm, so the fingers then come down clear of its rim. None: no top there.
+        Quickly until the fingertips are at the highest top there can be, at the fingers'
+        descending speed until pad 10 is, then slowly to the lowest; the wrist's wrench (pad 10
+        hangs on the gripper, beyond the sensor) stops it at the first touch, and the taxels at
+        a finger's (a finger on a top is no top under the bottom: the top's height would be a
+        finger too high, and the fingers would come down onto it again). Pressed a little
+        firmer and held still, the wrench says where under the flat bottom the top pressed
+        (`skills.top_press`): its centre, to a few mm, so the fingers then come down clear of
+        its rim. None: no top there.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -934,44 +958,63 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         least = h.min_height if h.min_height is not None else 0.0
         lowest = z0 + max(least, p.min_top_m) - 0.01
         guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
-        above = np.array([*point, highest - BODY_ABOVE_TCP])
-        yield from self._line_to(above, p.rise_speed_m_s, "down", guard)
-        result = self._result
-        assert result is not None
-        high = result.touched  # above the tallest object expected: no top (a blip, or a start)
-        if not result.touched:
-            yield from self._line_to(
-                np.array([*point, lowest - BODY_ABOVE_TCP]), p.tip_top_speed_m_s, "top", guard
-            )
+        taxel_n = 2 * p.taxel_force_n  # as `_land_on_top`: long descents, 156 noisy taxels
+        stages = (
+            (highest + TIP_BELOW_TCP, p.rise_speed_m_s, "down", None),
+            (highest - BODY_ABOVE_TCP, p.descend_speed_m_s, "descend", taxel_n),
+            (lowest - BODY_ABOVE_TCP, p.tip_top_speed_m_s, "top", taxel_n),
+        )
+        assert self._robot is not None
+        result = None
+        for z, speed, what, taxels in stages:
+            if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
+                continue
+            yield from self._line_to(np.array([*point, z]), speed, what, guard, taxel_n=taxels)
             result = self._result
             assert result is not None
+            if result.touched:
+                break
+        if result is None:
+            return None
+        # Above the tallest object expected (a blip, or a start), or a finger: no top here.
+        high = what != "top"
         landed = None
         felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
         if result.touched and felt and not high:
-            top = float(self._tcp(result.snap)[2, 3] + BODY_ABOVE_TCP)
-            landed = (top, self._pressed_at(result.snap, point))
+            z_tcp = float(self._tcp(result.snap)[2, 3])
+            wrench, bottom = yield from self._firm_wrench()
+            tcp = self._tcp(self._robot.sense())
+            if bottom:
+                top, at = z_tcp + BODY_ABOVE_TCP, pressed_point(wrench, tcp)
+            else:  # a finger's rigid end met a top (the wrench, with pad 10 untouched): under it
+                top = z_tcp - TIP_BELOW_TCP
+                at = pressed_point(wrench, tcp, FINGER_END_BELOW_SENSOR)
+            landed = (top, point if at is None else at)
             # Off the top first: a guard started while pressing lets the rise go.
-            up = self._tcp(result.snap)[:3, 3] + np.array([0.0, 0.0, 0.02])
+            up = tcp[:3, 3] + np.array([0.0, 0.0, 0.02 + PRESS_M])
             yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)
         self.feedback_message = f"top: {result.reason or 'nothing'}"
         return landed
 
-    def _pressed_at(self, snap: Snapshot, fallback: np.ndarray) -> np.ndarray:
-        """Where a top pushing up on the tool pressed, from the wrist's torque (x, y; world).
+    def _firm_wrench(self) -> Iterator[_Step]:
+        """Pad 10 pressed a few mm further onto the top it met, then the wrench held still.
 
-        The sensor's z points down the tool: a top pushing up is F = (0, 0, -f) at r, so the
-        torque r x F is (-f r_y, f r_x, 0). Off the gripper's bottom: the fallback.
-        """
-        force, torque = snap.wrench[:3], snap.wrench[3:]
-        f = -float(force[2])
-        if f < 2.0:
-            return fallback
-        local = np.array([torque[1] / f, -torque[0] / f])
-        half = np.array(rm.GRIPPER_BODY_SIZE[:2]) / 2 + rm.PAD_THICKNESS + 0.02  # a rim at the edge
-        if np.any(np.abs(local) > half):
-            return fallback
-        tcp = self._tcp(snap)
-        return tcp[:2, 3] + tcp[:2, :2] @ local
+        Returns (the mean wrench, whether pad 10 is pressed: else a finger met the top, and a
+        rigid finger is pressed no further)."""
+        assert self._robot is not None
+        snap = self._robot.sense()
+        if -float(snap.wrench[2]) < PRESS_N:
+            # Pad 10 already touches: only the other pads, the wrench and the fingers guard it.
+            press = GuardSpec(tuple(x for x in ALL_PADS if x != 10), wrench_force_n=PRESS_N)
+            down = self._tcp(snap)[:3, 3] - np.array([0.0, 0.0, PRESS_M])
+            yield from self._line_to(
+                down, PRESS_SPEED_M_S, "press", press, check=False, taxel_n=2 * self.params.taxel_force_n
+            )
+        yield _Hold("hold", HOLD_S)
+        snap = self._robot.sense()
+        calibration = self.bb.get("calibration") if self.bb.exists("calibration") else None
+        bottom = calibration is None or 10 in set(int(x) for x in calibration.touched(snap.pad_pressure))
+        return (np.mean(self._held, axis=0) if self._held else snap.wrench), bottom
 
     # -- gripper probes --------------------------------------------------------------------------
     def _slide(
@@ -982,7 +1025,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         z: float,
         known: list[Touch],
         beyond: float = -0.005,
-    ) -> Iterator[_Move | _Grip]:
+    ) -> Iterator[_Step]:
         """Slide along sign * (closing axis) until a finger pad meets the object; the touch, or None.
 
         Quickly up to where the object could start (the widest of the size class, or a little
@@ -1051,7 +1094,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         yield from self._line_to(np.array([*centre, z]), p.return_speed_m_s, "back", None, check=False)
         return touch
 
-    def _move_above(self, xy: np.ndarray, yaw: float) -> Iterator[_Move | _Grip]:
+    def _move_above(self, xy: np.ndarray, yaw: float) -> Iterator[_Step]:
         """A planned move to point down above xy (fingers above everything known); False if no path."""
         assert self._robot is not None and self._world is not None
         yield from self._rise_clear()
@@ -1077,7 +1120,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         yield from self._line_to(pose[:3, 3], self.params.return_speed_m_s, "settle")
         return True
 
-    def _joints_to(self, q: np.ndarray, what: str) -> Iterator[_Move | _Grip]:
+    def _joints_to(self, q: np.ndarray, what: str) -> Iterator[_Step]:
         """A planned joint move around everything known, from above it all; False if there is no path."""
         assert self._robot is not None and self._world is not None
         start = self._robot_q()
@@ -1097,7 +1140,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False)
         return True
 
-    def _escape(self, reason: str | None) -> Iterator[_Move | _Grip]:
+    def _escape(self, reason: str | None) -> Iterator[_Step]:
         """Where the planner finds the arm's start inside a hypothesis' margin (a probe left it
         close by): straight up out of it, the tool kept as it is; whether it moved."""
         if not reason or "start in collision" not in reason:
@@ -1108,7 +1151,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         yield from self._line_to(up, self.params.rise_speed_m_s, "escape", GuardSpec(ALL_PADS), check=False)
         return bool(self._result is not None and not self._result.reason.startswith("no line"))
 
-    def _rise(self, z_tcp: float) -> Iterator[_Move | _Grip]:
+    def _rise(self, z_tcp: float) -> Iterator[_Step]:
         assert self._robot is not None
         tcp = self._tcp(self._robot.sense())
         if tcp[2, 2] > -0.9:  # not pointing down: a cane-tip pose rises into its hover twin
@@ -1119,10 +1162,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 np.array([tcp[0, 3], tcp[1, 3], z_tcp]), self.params.return_speed_m_s, "rise"
             )
 
-    def _rise_clear(self) -> Iterator[_Move | _Grip]:
+    def _rise_clear(self) -> Iterator[_Step]:
         yield from self._rise(self._z_clear + FINGER_HANG)
 
-    def _turn_to(self, pose: np.ndarray, taxel_n: float | None = None) -> Iterator[_Move | _Grip]:
+    def _turn_to(self, pose: np.ndarray, taxel_n: float | None = None) -> Iterator[_Step]:
         """Move the tool to a pose: pointing down over the same spot, a wrist-3 turn; else a line.
 
         `taxel_n`: the finger pads guard it too (turning around an object)."""
@@ -1178,7 +1221,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         guard: GuardSpec | None = None,
         check: bool = True,
         taxel_n: float | None = None,
-    ) -> Iterator[_Move | _Grip]:
+    ) -> Iterator[_Step]:
         """A straight tool line to xyz, orientation kept."""
         assert self._robot is not None and self._probe_world is not None and self._world is not None
         snap = self._robot.sense()
@@ -1230,6 +1273,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         if self._step is None:
             return False
         robot = self._robot
+        if isinstance(self._step, _Hold):
+            self._hold_until = robot.time + self._step.seconds
+            self._held = []
+            self.feedback_message = self._step.what
+            return True
         if isinstance(self._step, _Grip):
             robot.set_gripper(self._step.width)
             self._grip_since = robot.time
@@ -1272,7 +1320,12 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             )  # untouched readings: the rest the next probe compares with
         if self._step is None:
             return Status.SUCCESS
-        if isinstance(self._step, _Grip):
+        if isinstance(self._step, _Hold):
+            self._held.append(snap.wrench)
+            if robot.time < self._hold_until - 1e-9:
+                return Status.RUNNING
+            self._result = _Result(False, "", snap, 0.0)
+        elif isinstance(self._step, _Grip):
             settled = (
                 abs(snap.gripper_width - self._step.width) < 0.003 or robot.time - self._grip_since > 2.0
             )

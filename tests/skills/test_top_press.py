@@ -1,0 +1,74 @@
+"""Where a top pressed on the gripper's bottom: the wrench, and localizing from above by it."""
+
+import math
+
+import numpy as np
+import py_trees
+import pytest
+
+from skills.calibrate import CalibrateSkin
+from skills.hypothesis import Hypothesis
+from skills.localize import LocalizeHypotheses
+from skills.probe import down_pose
+from skills.top_press import BOTTOM_BELOW_SENSOR, pressed_point
+from tasks.episode import workcell
+from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
+
+BOX = "{name: box, shape: box, size: [0.06, 0.06, 0.2], yaw_deg: 10, mass: 0.25, friction: 0.9}"
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    py_trees.blackboard.Blackboard.clear()
+    yield
+    py_trees.blackboard.Blackboard.clear()
+
+
+def test_a_sideways_force_on_the_bottom_does_not_move_the_point_pressed():
+    tcp = down_pose((0.8, -0.1, 0.3), math.radians(30))
+    # A top pressing 4 N up at (3, -2) cm on the bottom, with 1.2 N of friction sideways:
+    # the sensor, 19 cm above, reads that friction's moment too.
+    r = np.array([0.03, -0.02, BOTTOM_BELOW_SENSOR])
+    force = np.array([0.8, -0.9, -4.0])
+    wrench = np.concatenate([force, np.cross(r, force)])
+    xy = pressed_point(wrench, tcp)
+    assert xy is not None
+    assert np.allclose(xy, tcp[:2, 3] + tcp[:2, :2] @ r[:2], atol=1e-9)
+    assert pressed_point(wrench * 0.3, tcp) is None  # 1.2 N: too light to place
+
+
+class _NoLowApproach(LocalizeHypotheses):
+    """Every approach low along a line is blocked (another object in front): from above only."""
+
+    def _lines(self, h):
+        return []
+
+
+def test_from_above_a_top_met_at_the_bottoms_edge_is_found_and_the_outline_probed(tmp_path):
+    scn = scenario(tmp_path, [BOX], region=(0.79, 0.81, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    try:
+        box = episode.judge.world.objects[0]
+        centre = np.array(box.initial_position[:2])
+        radial = centre / np.linalg.norm(centre)
+        # A lone cane contact's hypothesis: 6 cm short along the arm, doubtful along it. The
+        # gripper's bottom (10 cm along that line) lands on the top's near edge only.
+        guess = centre - 0.06 * radial
+        h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 1, (0.1, 0.04), tuple(radial))
+        key = "/explore/hypotheses"
+        localize = _NoLowApproach("Localize", workcell(scn))
+        root = py_trees.composites.Sequence(
+            "Probe", memory=True, children=[CalibrateSkin(), Put(key, [h]), localize]
+        )
+        with_tree(episode, root)
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        # The fingers came down either side of it and met its sides, not onto its top (before:
+        # no touch at all, and the landing point, 6 cm off, taken for its centre).
+        assert found.localized and found.probes >= 2
+        assert math.dist(found.position, centre) < 0.01
+        assert found.height == pytest.approx(box.height, abs=0.01)
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01
+    finally:
+        episode.client.disconnect()

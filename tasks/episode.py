@@ -162,7 +162,7 @@ def start_episode(scenario: Scenario, seed: int, gui: bool = False) -> Episode:
     task = get_task(scenario.task)
     root = task.build(scenario, workcell(scenario))
     tree = py_trees.trees.BehaviourTree(root)
-    observer = FailureObserver()
+    observer = FailureObserver(clock=lambda: robot.time)
     tree.visitors.append(observer)
     tree.setup(robot=robot, world_model=known_world(workcell(scenario)))
     steps = scenario.sim.physics_hz // scenario.sim.control_hz
@@ -224,6 +224,11 @@ def run_episode(
             record["node_failures"] = episode.observer.failures
             if "objects" not in record:
                 record["objects"] = episode.judge.evaluate()["objects"]
+            for obj in record["objects"]:  # what the robot was doing when it fell or broke
+                for event in ("toppled", "broken"):
+                    at = obj.get(f"{event}_at_s")
+                    if at is not None:
+                        obj[f"{event}_during"] = episode.observer.doing_at(at)
             episode.client.disconnect()
         else:
             record.setdefault("robot_time_s", 0.0)

@@ -56,6 +56,7 @@ def summarize_variant(records: list[dict[str, Any]]) -> dict[str, Any]:
     per_object_times: list[float] = []
     reasons: Counter[str] = Counter()
     node_failures: Counter[str] = Counter()
+    upset_by: Counter[str] = Counter()  # the leaf running when an object fell or broke
     robot_time = wall_time = 0.0
     for r in records:
         objs = r.get("objects") or []
@@ -65,6 +66,12 @@ def summarize_variant(records: list[dict[str, Any]]) -> dict[str, Any]:
         fragile += sum(bool(o.get("fragile")) for o in objs)
         broken += sum(bool(o.get("fragile")) and bool(o.get("broken")) for o in objs)
         toppled += sum(bool(o.get("toppled")) for o in objs)
+        for o in objs:
+            upset_by.update(
+                f"{event} during {o.get(f'{event}_during') or 'unknown'}"
+                for event in ("toppled", "broken")
+                if o.get(event)
+            )
         attempts += int(r.get("grasp_attempts", 0) or 0)
         held += int(r.get("grasps_held", 0) or 0)
         t = float(r.get("robot_time_s", 0.0) or 0.0)
@@ -102,6 +109,7 @@ def summarize_variant(records: list[dict[str, Any]]) -> dict[str, Any]:
         "toppled": toppled,
         "failure_reasons": dict(reasons.most_common()),
         "node_failures": dict(node_failures.most_common()),
+        "upset_by": dict(upset_by.most_common()),
     }
 
 
@@ -171,6 +179,11 @@ def markdown(summary: dict[str, Any]) -> str:
         else:
             lines.append("No failures.")
         lines.append("")
+        if v.get("upset_by"):
+            lines.append("| objects toppled or broken, by what the robot was doing | count |")
+            lines.append("|---|---|")
+            lines += [f"| {what} | {n} |" for what, n in v["upset_by"].items()]
+            lines.append("")
     return "\n".join(lines)
 
 

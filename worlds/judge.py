@@ -154,6 +154,8 @@ class Judge:
             "fragile": obj.break_force_n is not None,
             "broken": watch.broken_at is not None,
             "max_force_n": round(watch.max_force, 2) if obj.break_force_n is not None else None,
+            "toppled_at_s": None if watch.toppled_at is None else round(watch.toppled_at, 3),
+            "broken_at_s": None if watch.broken_at is None else round(watch.broken_at, 3),
         }
 
     def evaluate(self) -> dict:

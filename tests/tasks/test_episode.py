@@ -127,3 +127,55 @@ def test_the_report_lists_the_contacts_of_every_look_in_the_order_felt() -> None
 
     results = {"contacts": [Felt(1.0), Felt(5.0)], "final_contacts": [Felt(3.0)], "probe_touches": [7]}
     assert [c["time_s"] for c in felt_contacts(results)] == [1.0, 3.0, 5.0]
+
+
+class _Ticks(py_trees.behaviour.Behaviour):
+    """RUNNING for `ticks` ticks; `knock` True tips the can over on the third (a test's hand)."""
+
+    def __init__(self, name: str, ticks: int, knock: bool = False) -> None:
+        super().__init__(name)
+        self.ticks, self.knock, self.count = ticks, knock, 0
+
+    def setup(self, **kwargs) -> None:
+        self.robot = kwargs["robot"]
+
+    def initialise(self) -> None:
+        self.count = 0
+
+    def update(self) -> Status:
+        self.count += 1
+        if self.knock and self.count == 3:
+            c = self.robot._c
+            can = next(
+                b for b in range(c.getNumBodies()) if b != self.robot.id and c.getDynamicsInfo(b, -1)[0] > 0
+            )
+            xyz, _ = c.getBasePositionAndOrientation(can)
+            c.resetBasePositionAndOrientation(
+                can, (xyz[0], xyz[1], 0.04), c.getQuaternionFromEuler((1.57, 0, 0))
+            )
+        return Status.RUNNING if self.count < self.ticks else Status.SUCCESS
+
+
+def test_the_record_says_what_the_robot_was_doing_when_an_object_fell(tmp_path):
+    def build(scenario, workcell):
+        return py_trees.composites.Sequence(
+            "Steps",
+            memory=True,
+            children=[
+                _Ticks("Wait Before", 20),
+                _Ticks("Knock Over", 20, knock=True),
+                _Ticks("Wait After", 20),
+            ],
+        )
+
+    registry.TASKS["knock"] = registry.Task(
+        "knock", "tips the can", build, lambda *a: ("success", "", {}), "/k"
+    )
+    try:
+        record = run_episode(_scenario(tmp_path, task="knock"))
+    finally:
+        del registry.TASKS["knock"]
+    (can,) = record["objects"]
+    assert can["toppled"] and can["toppled_during"] == "Knock Over"
+    assert 20 / 60 < can["toppled_at_s"] < 40 / 60
+    assert can["broken_at_s"] is None and "broken_during" not in can

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import main
-from tasks.summary import wilson_interval
+from tasks.summary import markdown, summarize, wilson_interval
 from tasks.trials import read_records, run_trials
 
 # A short skin_check: the budget ends each episode after a few simulated seconds, so a
@@ -45,6 +45,25 @@ def test_wilson_interval_matches_the_closed_form() -> None:
     assert low == pytest.approx(0.786398, abs=1e-5)
     assert high == pytest.approx(0.956524, abs=1e-5)
     assert wilson_interval(0, 0) is None
+
+
+def test_the_summary_counts_what_the_robot_was_doing_when_objects_fell() -> None:
+    def obj(toppled_during: str | None = None) -> dict:
+        return {
+            "in_bin": toppled_during is None,
+            "toppled": toppled_during is not None,
+            **({"toppled_during": toppled_during} if toppled_during else {}),
+        }
+
+    records = [
+        {"variant": "haptic", "outcome": "failure", "objects": [obj("Sweep"), obj(), obj("Localize")]},
+        {"variant": "haptic", "outcome": "failure", "objects": [obj("Sweep"), obj(), obj()]},
+    ]
+    summary = summarize(records, "three", ["haptic"])
+    haptic = summary["variants"]["haptic"]
+    assert haptic["toppled"] == 3 and haptic["objects_in_bin"] == 3
+    assert haptic["upset_by"] == {"toppled during Sweep": 2, "toppled during Localize": 1}
+    assert "| toppled during Sweep | 2 |" in markdown(summary)
 
 
 def test_parallel_set_gives_the_serial_records(scenario_file: Path, tmp_path: Path) -> None:

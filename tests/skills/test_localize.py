@@ -142,6 +142,31 @@ def test_fit_keeps_a_rectangle_within_the_touches_spread():
 
 
 GLASS = "{name: glass, shape: cylinder, radius: 0.03, height: 0.15, mass: 0.2, fragile: {break_force_n: 15}}"
+# Tips at 0.14 N where the fingertips probe it, 20 cm up: below the taxels' probing limit.
+BOTTLE = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1, friction: 0.9}"
+
+
+def test_probing_a_light_tall_bottle_finds_it_without_tipping_it(tmp_path):
+    scn = scenario(tmp_path, [BOTTLE], region=(0.69, 0.71, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    try:
+        bottle = episode.judge.world.objects[0]
+        centre, h = _as_a_sweep_leaves_it(bottle)
+        key = "/explore/hypotheses"
+        root = py_trees.composites.Sequence(
+            "Probe",
+            memory=True,
+            children=[CalibrateSkin(), Put(key, [h]), LocalizeHypotheses("Localize", workcell(scn))],
+        )
+        with_tree(episode, root)
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01
+        assert found.size[0] == pytest.approx(0.06, rel=0.1)
+    finally:
+        episode.client.disconnect()
 
 
 def test_the_gripper_lands_on_a_glass_top_gently_and_measures_its_height(tmp_path):

@@ -1399,13 +1399,21 @@ def _centre_from(supports: list[Support], guess: np.ndarray, half: float) -> np.
     return sol
 
 
+SETTLED_FRAMES = 8  # taxel frames (100 Hz) averaged for the light-touch check
+SETTLED_SHARE = 0.5  # of the probing limit, on that average
+
+
 def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard:
     """Add a finger-pad check to a guard: the strongest 3 x 3 block of taxels over the limit.
 
     `rest` is the pads' reading untouched, best the mean of several (a single reading's
-    noise would add to the touch's).
+    noise would add to the touch's). Or over half the limit on the mean of the last eight
+    frames: a light tall bottle (0.1 kg, 25 cm) pushed 20 cm up tips at 0.14 N, below the
+    limit, and then rolls ahead of the finger without ever pressing harder; averaging cuts
+    the taxels' noise by almost three, so that half the limit is as far above it.
     """
     rest = np.asarray(rest, dtype=float)
+    frames: deque[np.ndarray] = deque(maxlen=SETTLED_FRAMES)
 
     def check(snap: Snapshot) -> str | None:
         # The finger pads first: a touch they feel is also in the wrist's wrench a moment later.
@@ -1413,6 +1421,15 @@ def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard
         hit = [side for side, f in zip(("left", "right"), load, strict=True) if f > limit_n]
         if hit:
             return f"taxels {'+'.join(hit)} ({load.max():.2f} N)"
+        if not frames or frames[-1] is not snap.taxels:  # a new frame (each is a new array)
+            frames.append(snap.taxels)
+        if len(frames) == SETTLED_FRAMES:
+            mean = window_load(np.mean(frames, axis=0), rest)
+            light = [
+                side for side, f in zip(("left", "right"), mean, strict=True) if f > SETTLED_SHARE * limit_n
+            ]
+            if light:
+                return f"taxels {'+'.join(light)} ({mean.max():.2f} N held)"
         return guard(snap) if guard is not None else None
 
     return check

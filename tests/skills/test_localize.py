@@ -1,6 +1,8 @@
 """Precise localization: touching a box from several sides recovers where it is, its size and yaw."""
 
 import math
+from collections import Counter
+from types import SimpleNamespace
 
 import numpy as np
 import py_trees
@@ -9,9 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import approx_fprime
 
+from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
 from skills.hypothesis import Hypothesis
-from skills.localize import LocalizeHypotheses, wrist_turn
+from skills.localize import LocalizeHypotheses, _with_taxels, wrist_turn
 from skills.probe import (
     Support,
     Touch,
@@ -227,3 +230,25 @@ def test_the_fits_closed_form_jacobians_match_numerical_differences(seed: int) -
     ):
         numerical = approx_fprime(x, residuals, 1e-9, pts, normals, offsets)
         np.testing.assert_allclose(jacobian(x, pts, normals, offsets), numerical, atol=1e-4)
+
+
+def test_the_taxel_guard_feels_a_light_held_touch_and_not_the_noise() -> None:
+    """A bottle that tips at 0.14 N leans on a pad at 0.15 N, below the 0.22 N probing limit:
+    the finger must stop within a few frames; slides over nothing must not."""
+    grid = TaxelGrid(TaxelParams())
+    rng = np.random.default_rng(5)
+    touch = grid.spread(np.array([0.01]), np.array([0.002]), np.array([0.15]))
+    stops = Counter()
+    for _ in range(200):
+        rest = grid.read_untouched(rng, count=2 * 8).reshape(8, 2, 13, 6).mean(axis=0)
+        guard = _with_taxels(None, rest, 0.22)
+        untouched = [guard(SimpleNamespace(taxels=grid.read_untouched(rng, count=2))) for _ in range(100)]
+        stops["held, untouched"] += sum(r is not None and "held" in r for r in untouched)
+        for _ in range(12):  # 120 ms of the touch
+            frame = grid.read_untouched(rng, count=2)
+            frame[1] = np.maximum(frame[1] + touch, 0.0)
+            reason = guard(SimpleNamespace(taxels=frame))
+            if reason is not None and reason.startswith("taxels right"):
+                stops["felt"] += 1
+                break
+    assert stops["held, untouched"] == 0 and stops["felt"] >= 190, stops

@@ -27,6 +27,7 @@ from robots.kinematics import ik
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import BoxObstacle, bin_obstacles, hypothesis_obstacle, table_obstacle
+from skills.motion.poses import down_pose
 from skills.workcell import Workcell
 
 PAD_HALF_LENGTH = rm.FINGERTIP_PAD_SIZE[2] / 2
@@ -250,18 +251,6 @@ class GraspPlan:
 
 class GraspPlanError(RuntimeError):
     """No grasp of this estimate is reachable and free: the message says why."""
-
-
-def down_pose(xyz: tuple[float, float, float] | np.ndarray, closing_yaw: float) -> np.ndarray:
-    """The tool pose pointing down, fingers closing along ``closing_yaw``."""
-    y = np.array([math.cos(closing_yaw), math.sin(closing_yaw), 0.0])
-    z = np.array([0.0, 0.0, -1.0])
-    pose = np.eye(4)
-    pose[:3, 0] = np.cross(y, z)
-    pose[:3, 1] = y
-    pose[:3, 2] = z
-    pose[:3, 3] = xyz
-    return pose
 
 
 def reference_q(xy: tuple[float, float]) -> np.ndarray:

@@ -55,9 +55,10 @@ from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import bin_obstacles, table_obstacle
 from skills.motion.planner import plan, plan_to_pose
+from skills.motion.poses import down_pose
 from skills.motion.timing import JointTrajectory
 from skills.move import still_moving
-from skills.probe import FootprintFit, Support, Touch, down_pose, fit_footprint, taxel_offset
+from skills.probe import FootprintFit, Support, Touch, fit_footprint, taxel_offset
 from skills.sweep import speed_scale, timed
 from skills.sweep_plan import ArmShape, footprint, heading, hover_shape, pan_for
 from skills.top_press import FINGER_END_BELOW_SENSOR, pressed_point

@@ -29,18 +29,6 @@ BOX_RATIO = 0.6  # a rectangle is chosen when its RMS residual is below this fra
 ROUND_RMS_M = 0.0012  # and the circle's is above this (touches scatter by about half a millimetre)
 
 
-def down_pose(xyz: np.ndarray | tuple[float, float, float], closing_yaw: float) -> np.ndarray:
-    """The tool (TCP) pose pointing down, the fingers closing along world yaw `closing_yaw`."""
-    y = np.array([math.cos(closing_yaw), math.sin(closing_yaw), 0.0])
-    z = np.array([0.0, 0.0, -1.0])
-    pose = np.eye(4)
-    pose[:3, 0] = np.cross(y, z)
-    pose[:3, 1] = y
-    pose[:3, 2] = z
-    pose[:3, 3] = xyz
-    return pose
-
-
 def taxel_offset(grid: np.ndarray, params: TaxelParams | None = None, floor_n: float = 0.06) -> float | None:
     """Where across the pad (along the tool's x axis, m) the finger felt the touch, or None.
 

@@ -2,6 +2,8 @@
 
 import math
 from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import SimpleNamespace
 
 import numpy as np
@@ -24,8 +26,9 @@ from skills.probe import (
     rect_jacobian,
     rect_residuals,
 )
-from tasks.episode import workcell
+from tasks.episode import Episode, workcell
 from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
+from worlds.scene import PlacedObject
 
 BOX = "{name: box, shape: box, size: [0.07, 0.05, 0.16], yaw_deg: 30, mass: 0.3, friction: 0.9}"
 
@@ -50,28 +53,39 @@ def _as_a_sweep_leaves_it(obj) -> tuple[np.ndarray, Hypothesis]:
     return centre, h
 
 
+KEY = "/explore/hypotheses"
+
+
+@contextmanager
+def _probing(tmp_path, spec: str) -> Iterator[tuple[Episode, PlacedObject, np.ndarray, LocalizeHypotheses]]:
+    """One object alone on the table, a hypothesis where a sweep would leave it, and the
+    localization set up to pin it down: (episode, the object, its true centre, the behaviour)."""
+    scn = scenario(tmp_path, [spec], region=(0.69, 0.71, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    try:
+        obj = episode.judge.world.objects[0]
+        centre, h = _as_a_sweep_leaves_it(obj)
+        localize = LocalizeHypotheses("Localize", workcell(scn))
+        root = py_trees.composites.Sequence(
+            "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]
+        )
+        with_tree(episode, root)
+        yield episode, obj, centre, localize
+    finally:
+        episode.client.disconnect()
+
+
 # A square box 25-35 deg off every closing direction shows the fingers only corners, as
 # a circle would (two of fifty clear_table episodes took one for an 8.5 cm cylinder).
 SQUARE = "{name: box, shape: box, size: [0.06, 0.06, 0.18], yaw_deg: 24, mass: 0.25, friction: 0.9}"
 
 
-@pytest.mark.parametrize("box", [BOX, SQUARE], ids=["box", "square"])
-def test_probing_a_box_recovers_its_position_size_yaw_and_height(tmp_path, box):
-    scn = scenario(tmp_path, [box], region=(0.69, 0.71, -0.01, 0.01), budget=150)
-    episode = started(scn)
-    try:
-        box = episode.judge.world.objects[0]
-        centre, h = _as_a_sweep_leaves_it(box)
-        key = "/explore/hypotheses"
-        root = py_trees.composites.Sequence(
-            "Probe",
-            memory=True,
-            children=[CalibrateSkin(), Put(key, [h]), LocalizeHypotheses("Localize", workcell(scn))],
-        )
-        with_tree(episode, root)
+@pytest.mark.parametrize("spec", [BOX, SQUARE], ids=["box", "square"])
+def test_probing_a_box_recovers_its_position_size_yaw_and_height(tmp_path, spec):
+    with _probing(tmp_path, spec) as (episode, box, centre, _):
         status = run_until_done(episode, 150)
         assert status == py_trees.common.Status.SUCCESS
-        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
         assert found.localized and found.shape == "box"
         assert math.dist(found.position, centre) < 0.01
         # The rectangle looks the same turned by 180 degrees, and by 90 with its sides swapped.
@@ -84,8 +98,6 @@ def test_probing_a_box_recovers_its_position_size_yaw_and_height(tmp_path, box):
         assert found.height == pytest.approx(box.height, abs=0.01)
         report = episode.judge.evaluate()["objects"][0]
         assert not report["toppled"] and report["max_moved_m"] < 0.01
-    finally:
-        episode.client.disconnect()
 
 
 def test_fit_tells_a_circle_from_a_rectangle():
@@ -150,40 +162,17 @@ BOTTLE = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1,
 
 
 def test_probing_a_light_tall_bottle_finds_it_without_tipping_it(tmp_path):
-    scn = scenario(tmp_path, [BOTTLE], region=(0.69, 0.71, -0.01, 0.01), budget=150)
-    episode = started(scn)
-    try:
-        bottle = episode.judge.world.objects[0]
-        centre, h = _as_a_sweep_leaves_it(bottle)
-        key = "/explore/hypotheses"
-        root = py_trees.composites.Sequence(
-            "Probe",
-            memory=True,
-            children=[CalibrateSkin(), Put(key, [h]), LocalizeHypotheses("Localize", workcell(scn))],
-        )
-        with_tree(episode, root)
+    with _probing(tmp_path, BOTTLE) as (episode, _, centre, _):
         assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
         report = episode.judge.evaluate()["objects"][0]
         assert not report["toppled"] and report["max_moved_m"] < 0.01, report
-        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
         assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01
         assert found.size[0] == pytest.approx(0.06, rel=0.1)
-    finally:
-        episode.client.disconnect()
 
 
 def test_the_gripper_lands_on_a_glass_top_gently_and_measures_its_height(tmp_path):
-    scn = scenario(tmp_path, [GLASS], region=(0.69, 0.71, -0.01, 0.01), budget=150)
-    episode = started(scn)
-    try:
-        glass = episode.judge.world.objects[0]
-        _, h = _as_a_sweep_leaves_it(glass)
-        key = "/explore/hypotheses"
-        localize = LocalizeHypotheses("Localize", workcell(scn))
-        root = py_trees.composites.Sequence(
-            "Probe", memory=True, children=[CalibrateSkin(), Put(key, [h]), localize]
-        )
-        with_tree(episode, root)
+    with _probing(tmp_path, GLASS) as (episode, glass, _, localize):
         landed = []
         while episode.robot.time < 150:
             status = episode.tick()
@@ -194,13 +183,11 @@ def test_the_gripper_lands_on_a_glass_top_gently_and_measures_its_height(tmp_pat
                 break
         assert status == py_trees.common.Status.SUCCESS
         assert landed and max(landed) < 10.0, landed  # the glass breaks at 15 N
-        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
         assert found.height == pytest.approx(glass.height, abs=0.003)
         report = episode.judge.evaluate()["objects"][0]
         assert not report["broken"] and report["max_force_n"] < 10.0
         assert not report["toppled"] and report["max_moved_m"] < 0.01
-    finally:
-        episode.client.disconnect()
 
 
 @settings(max_examples=200, deadline=None)

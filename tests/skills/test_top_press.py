@@ -9,7 +9,7 @@ import pytest
 from skills.calibrate import CalibrateSkin
 from skills.hypothesis import Hypothesis
 from skills.localize import LocalizeHypotheses
-from skills.probe import down_pose
+from skills.motion.poses import down_pose
 from skills.top_press import BOTTOM_BELOW_SENSOR, pressed_point
 from tasks.episode import workcell
 from tests.explore_setup import Put, run_until_done, scenario, started, with_tree

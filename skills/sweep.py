@@ -137,6 +137,23 @@ def _extent_along(pad: int, q: np.ndarray, direction: np.ndarray) -> float:
     return float(np.abs(T[:3, :3].T @ d) @ np.asarray(shape.size))
 
 
+def search_client(
+    behaviour: py_trees.behaviour.Behaviour,
+    contacts_key: str,
+    coverage_key: str | None,
+    hypotheses_key: str | None,
+) -> py_trees.blackboard.Client:
+    """A search's blackboard client: it writes the contacts (and the coverage map, if kept) and
+    reads the hypotheses known so far (if any: later looks pass over them)."""
+    bb = behaviour.attach_blackboard_client(behaviour.name)
+    bb.register_key("contacts", Access.WRITE, remap_to=contacts_key)
+    if coverage_key is not None:
+        bb.register_key("coverage", Access.WRITE, remap_to=coverage_key)
+    if hypotheses_key is not None:
+        bb.register_key("hypotheses", Access.READ, remap_to=hypotheses_key)
+    return bb
+
+
 class SweepTable(py_trees.behaviour.Behaviour):
     """Sweep the region and write every contact felt to `contacts_key`.
 
@@ -163,15 +180,10 @@ class SweepTable(py_trees.behaviour.Behaviour):
         self.params = params or SweepParams()
         self.phase = phase
         self.guard_spec = GuardSpec(pads=pads)
-        self.bb = self.attach_blackboard_client(name)
-        self.bb.register_key("contacts", Access.WRITE, remap_to=contacts_key)
+        self.bb = search_client(self, contacts_key, coverage_key, hypotheses_key)
         self.bb.register_key("calibration", Access.READ, remap_to=calibration_key)
         self._coverage_key = coverage_key
-        if coverage_key is not None:
-            self.bb.register_key("coverage", Access.WRITE, remap_to=coverage_key)
         self._hypotheses_key = hypotheses_key
-        if hypotheses_key is not None:
-            self.bb.register_key("hypotheses", Access.READ, remap_to=hypotheses_key)
         self._robot: Robot | None = None
         self._steps: Iterator[Step] | None = None
         self._current: Step | None = None

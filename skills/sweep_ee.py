@@ -42,7 +42,7 @@ from typing import Literal
 
 import numpy as np
 import py_trees
-from py_trees.common import Access, Status
+from py_trees.common import Status
 from scipy.spatial import cKDTree
 
 from robots import model as rm
@@ -57,7 +57,7 @@ from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import table_obstacle
 from skills.motion.planner import plan_to_pose
 from skills.move import still_moving
-from skills.sweep import _explained_by, timed
+from skills.sweep import _explained_by, search_client, timed
 from skills.sweep_plan import SweepParams
 from skills.workcell import Workcell
 
@@ -435,14 +435,9 @@ class EndEffectorSweep(py_trees.behaviour.Behaviour):
         self.workcell = workcell
         self.params = params or SweepParams(mode="ee_only")
         self.phase = phase
-        self.bb = self.attach_blackboard_client(name)
-        self.bb.register_key("contacts", Access.WRITE, remap_to=contacts_key)
+        self.bb = search_client(self, contacts_key, coverage_key, hypotheses_key)
         self._coverage_key = coverage_key
-        if coverage_key is not None:
-            self.bb.register_key("coverage", Access.WRITE, remap_to=coverage_key)
         self._hypotheses_key = hypotheses_key
-        if hypotheses_key is not None:
-            self.bb.register_key("hypotheses", Access.READ, remap_to=hypotheses_key)
         self._robot: Robot | None = None
         self._world: CollisionModel | None = None
         self._steps: Iterator[_Move] | None = None

@@ -152,6 +152,7 @@ class _Hold:
 
 
 _Step = _Move | _Grip | _Hold
+_Stage = tuple[float, float, str, float | None]  # TCP z, speed, what, taxel limit (None: no taxels)
 
 
 @dataclass
@@ -544,20 +545,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         soft pad landing straight down on a top cannot tip, push or break anything. Where
         the gripper ends when nothing was felt: the TCP at z_lowest.
         """
-        p = self.params
         z_max = self.workcell.table_height + self.workcell.max_object_height + 0.01
-        guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
-        # Twice the probing threshold on the taxels: over seconds of descent the noise of 156
-        # taxels now and then passes the probing one with nothing there (a finger meeting a top
-        # edge at these speeds still stops well before it presses hard).
-        taxel_n = 2 * p.taxel_force_n
-        stages = (
-            (z_max + TIP_BELOW_TCP, p.rise_speed_m_s, "down", None),
-            (z_max - BODY_ABOVE_TCP, p.descend_speed_m_s, "descend", taxel_n),
-            (z_lowest, p.tip_top_speed_m_s, "top", taxel_n),
-        )
+        guard = GuardSpec(ALL_PADS, wrench_force_n=self.params.wrench_force_n)
         assert self._robot is not None
-        for z, speed, what, taxels in stages:
+        for z, speed, what, taxels in self._top_stages(z_max, z_lowest):
             if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
                 continue
             yield from self._line_to(np.array([*centre, z]), speed, what, guard, taxel_n=taxels)
@@ -573,6 +564,26 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 return None
             return float(self._tcp(result.snap)[2, 3]) + BODY_ABOVE_TCP + result.speed * TOP_DELAY_S
         return None
+
+    def _top_stages(
+        self, highest: float, z_lowest: float
+    ) -> tuple[tuple[float, float, str, float | None], ...]:
+        """The open gripper's way down onto a top no higher than `highest`: (TCP z, speed, what,
+        taxel limit) per stage, down to the TCP at z_lowest.
+
+        Quickly while the fingertips are above the highest top, at the fingers' descending
+        speed while only they could meet something, slowly once pad 10 is below it. Twice the
+        probing threshold on the taxels: over seconds of descent the noise of 156 taxels now
+        and then passes the probing one with nothing there (a finger meeting a top edge at
+        these speeds still stops well before it presses hard).
+        """
+        p = self.params
+        taxel_n = 2 * p.taxel_force_n
+        return (
+            (highest + TIP_BELOW_TCP, p.rise_speed_m_s, "down", None),
+            (highest - BODY_ABOVE_TCP, p.descend_speed_m_s, "descend", taxel_n),
+            (z_lowest, p.tip_top_speed_m_s, "top", taxel_n),
+        )
 
     def _turn_clear(self, touches: list[Touch], supports: list[Support], centre: np.ndarray) -> bool:
         """Whether the open fingers can turn about the vertical through centre, and move there
@@ -969,15 +980,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         least = h.min_height if h.min_height is not None else 0.0
         lowest = z0 + max(least, p.min_top_m) - 0.01
         guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
-        taxel_n = 2 * p.taxel_force_n  # as `_land_on_top`: long descents, 156 noisy taxels
-        stages = (
-            (highest + TIP_BELOW_TCP, p.rise_speed_m_s, "down", None),
-            (highest - BODY_ABOVE_TCP, p.descend_speed_m_s, "descend", taxel_n),
-            (lowest - BODY_ABOVE_TCP, p.tip_top_speed_m_s, "top", taxel_n),
-        )
         assert self._robot is not None
         result = None
-        for z, speed, what, taxels in stages:
+        for z, speed, what, taxels in self._top_stages(highest, lowest - BODY_ABOVE_TCP):
             if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
                 continue
             yield from self._line_to(np.array([*point, z]), speed, what, guard, taxel_n=taxels)

@@ -24,13 +24,6 @@ WORKCELL = Workcell(
 )
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
-
-
 def test_two_objects_close_together_become_two_clusters(tmp_path):
     # Set up (truth allowed in tests): seed 4 puts the two cans 15 cm apart, at the same reach.
     scn = scenario(tmp_path, CANS, region=(0.64, 0.66, -0.11, 0.11), spacing=0.15, seed=4, budget=300)

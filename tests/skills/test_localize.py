@@ -33,13 +33,6 @@ from worlds.scene import PlacedObject
 BOX = "{name: box, shape: box, size: [0.07, 0.05, 0.16], yaw_deg: 30, mass: 0.3, friction: 0.9}"
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
-
-
 def _as_a_sweep_leaves_it(obj) -> tuple[np.ndarray, Hypothesis]:
     """The object's true centre, and a hypothesis where a sweep would have left it.
 

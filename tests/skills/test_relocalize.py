@@ -26,13 +26,6 @@ KEYS = {
 }
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
-
-
 def _relocalize(tmp_path, offset: np.ndarray):
     """Relocalize a can from an estimate `offset` from where it stands; (status, target, truth, report)."""
     scn = scenario(tmp_path, [CAN], region=(0.69, 0.71, -0.01, 0.01), budget=120)

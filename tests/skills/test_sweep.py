@@ -16,13 +16,6 @@ from tests.explore_setup import run_until_done, scenario, started
 CAN = "{name: can, shape: cylinder, radius: 0.035, height: 0.2, mass: 0.3}"
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
-
-
 def test_object_in_front_of_the_forearm_is_felt_where_it_stands(tmp_path):
     # Set up (truth allowed in tests): one can about 0.75 m out, straight ahead, in the forearm's path.
     scn = scenario(tmp_path, [CAN], region=(0.74, 0.76, -0.01, 0.01), budget=200)

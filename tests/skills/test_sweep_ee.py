@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import py_trees
-import pytest
 
 from skills.coverage import CoverageMap
 from skills.probe import _rect_distance
@@ -16,13 +15,6 @@ from tests.explore_setup import blackboard, run_until_done, scenario, started, w
 BOX = "{name: box, shape: box, size: [0.06, 0.06, 0.15], yaw_deg: 20, mass: 0.25}"
 BOTTLE = "{name: bottle, shape: cylinder, radius: 0.025, height: 0.25, mass: 0.1, friction: 0.8}"
 EE = SweepParams(mode="ee_only")
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
 
 
 def _sweep(tmp_path, obj: str):

@@ -17,13 +17,6 @@ from tests.explore_setup import Put, run_until_done, scenario, started, with_tre
 BOX = "{name: box, shape: box, size: [0.06, 0.06, 0.2], yaw_deg: 10, mass: 0.25, friction: 0.9}"
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
-
-
 def test_a_sideways_force_on_the_bottom_does_not_move_the_point_pressed():
     tcp = down_pose((0.8, -0.1, 0.3), math.radians(30))
     # A top pressing 4 N up at (3, -2) cm on the bottom, with 1.2 N of friction sideways:

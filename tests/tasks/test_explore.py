@@ -2,21 +2,11 @@
 
 import json
 
-import py_trees
-import pytest
-
 from tasks.episode import run_episode
 from tasks.plots import plot_contacts
 from tests.explore_setup import scenario
 
 CAN = "{name: can, shape: cylinder, radius: 0.035, height: 0.2, mass: 0.3}"
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    py_trees.blackboard.Blackboard.clear()
-    yield
-    py_trees.blackboard.Blackboard.clear()
 
 
 def test_short_explore_episode_finds_and_localizes_the_object(tmp_path):

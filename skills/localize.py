@@ -628,6 +628,15 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             sol, *_ = np.linalg.lstsq(a, np.array([x.offset for x in supports]), rcond=None)
             reach = float(sol[2]) * math.sqrt(2) + 0.006  # a box as wide would reach this far
             offset = float((sol[:2] - centre) @ w)
+        elif fit is None and _one_axis(touches) is not None:
+            # Both sides along one closing axis a only (from above, no pads felt a side): the
+            # object lies in that strip and, no wider than the size class, within max_half_width
+            # across it (a box with sides at most 2 max_half_width, as narrow as felt along a).
+            a = _one_axis(touches)
+            along = np.array([t.point for t in touches]) @ a
+            c, s = abs(float(a @ w)), abs(float(a[0] * w[1] - a[1] * w[0]))
+            reach = float(np.ptp(along)) / 2 * c + p.max_half_width * s + 0.004
+            offset = (float(along.max() + along.min()) / 2 - float(centre @ a)) * float(a @ w)
         elif fit is None:
             reach = p.max_half_width * math.sqrt(2)
             offset = 0.0
@@ -1443,6 +1452,17 @@ def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard
 
 ROUND_DOUBT_RMS_M = 0.0008  # a circle fitting worse than this (cylinders: 0.3-1.0 mm) ...
 ROUND_DOUBT_RATIO = 1.25  # ... and a rectangle fitting about as well may be a box
+
+
+def _one_axis(touches: list[Touch]) -> np.ndarray | None:
+    """The closing axis when there are touches from both sides along it and along no other."""
+    if len(touches) < 2:
+        return None
+    a = np.array(touches[0].direction, dtype=float)
+    dots = [float(np.dot(t.direction, a)) for t in touches]
+    if any(abs(d) < 0.99 for d in dots) or min(dots) > 0:
+        return None
+    return a
 
 
 def _round_in_doubt(fit: FootprintFit | None) -> bool:

@@ -60,6 +60,11 @@ def test_from_above_a_top_met_at_the_bottoms_edge_is_found_and_the_outline_probe
         # no touch at all, and the landing point, 6 cm off, taken for its centre).
         assert found.localized and found.probes >= 2
         assert math.dist(found.position, centre) < 0.01
+        # Then across as well (before: one closing direction only, no outline fitted): a box,
+        # its sides and its yaw (10 deg; a square's yaw is known modulo 90 deg).
+        assert found.shape == "box"
+        assert np.allclose(found.size, (0.06, 0.06), rtol=0.1)
+        assert abs((math.degrees(found.yaw) - 10.0 + 45.0) % 90.0 - 45.0) < 6.0
         assert found.height == pytest.approx(box.height, abs=0.01)
         report = episode.judge.evaluate()["objects"][0]
         assert not report["toppled"] and report["max_moved_m"] < 0.01

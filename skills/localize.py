@@ -36,7 +36,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,8 +53,8 @@ from skills.guards import GuardSpec, make_guard
 from skills.hypothesis import Hypothesis
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
-from skills.motion.obstacles import bin_obstacles, table_obstacle
-from skills.motion.planner import plan, plan_to_pose
+from skills.motion.obstacles import bin_obstacles, standing_room, table_obstacle
+from skills.motion.planner import PlanResult, plan, plan_to_pose
 from skills.motion.poses import down_pose
 from skills.motion.timing import JointTrajectory
 from skills.move import still_moving
@@ -1125,11 +1125,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         yield from self._rise_clear()
         pose = down_pose((xy[0], xy[1], self._z_clear + FINGER_HANG + 0.02), yaw)
         snap = self._robot.sense()
-        result = plan_to_pose(
-            self._world, self._robot_q(), pose, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width
-        )
-        if not result.ok and (yield from self._escape(result.reason)):
-            result = plan_to_pose(
+
+        def to_pose() -> PlanResult:
+            return plan_to_pose(
                 self._world,
                 self._robot_q(),
                 pose,
@@ -1137,6 +1135,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 seed=0,
                 gripper_width=snap.gripper_width,
             )
+
+        result = self._transit(to_pose)
+        if not result.ok and (yield from self._escape(result.reason)):
+            result = self._transit(to_pose)
         if not result.ok or result.path is None:
             self.feedback_message = f"cannot reach above the hypothesis: {result.reason}"
             return False
@@ -1152,18 +1154,37 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         if np.max(np.abs(start - q)) < 1e-3:
             return True
         yield from self._rise_clear()
-        start = self._robot_q()
         snap = self._robot.sense()
-        result = plan(self._world, start, q, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width)
+
+        def to_q() -> PlanResult:
+            return plan(
+                self._world, self._robot_q(), q, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width
+            )
+
+        result = self._transit(to_q)
         if not result.ok and (yield from self._escape(result.reason)):
-            start = self._robot_q()
-            result = plan(self._world, start, q, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width)
+            result = self._transit(to_q)
         if not result.ok or result.path is None:
             self.feedback_message = f"no path: {result.reason}"
             return False
         guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
         yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False)
         return True
+
+    def _transit(self, planned: Callable[[], PlanResult]) -> PlanResult:
+        """A planned move between poses above everything, kept above the table's standing room
+        where it can be: an object not found yet may stand anywhere there, and a link moving
+        at the planned speed meets it before a pad's touch can stop the arm (seed 15: the
+        wrist hit an unfound box at 605 N). Else as the known world allows."""
+        assert self._world is not None
+        w = self.workcell
+        room = standing_room(w.region_x, w.region_y, w.max_object_height + 0.01, w.table_height)
+        self._world.add_obstacle(room)
+        try:
+            result = planned()
+        finally:
+            self._world.remove_obstacle(room.name)
+        return result if result.ok else planned()
 
     def _escape(self, reason: str | None) -> Iterator[_Step]:
         """Where the planner finds the arm's start inside a hypothesis' margin (a probe left it

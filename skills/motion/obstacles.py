@@ -54,6 +54,24 @@ def table_obstacle(
     )
 
 
+def standing_room(
+    region_x: tuple[float, float],
+    region_y: tuple[float, float],
+    height: float,
+    table_z: float = 0.0,
+    margin: float = 0.07,
+    name: str = "standing room",
+) -> BoxObstacle:
+    """Where objects not found yet may stand: the region their centres may be in, grown by
+    margin (the widest footprint's half), from the table up to `height` (the tallest)."""
+    (x0, x1), (y0, y1) = region_x, region_y
+    return BoxObstacle(
+        name,
+        ((x0 + x1) / 2, (y0 + y1) / 2, table_z + height / 2),
+        (x1 - x0 + 2 * margin, y1 - y0 + 2 * margin, height),
+    )
+
+
 def bin_obstacles(
     position_xy: tuple[float, float] = (-0.1, 0.8),
     size_xyz: tuple[float, float, float] = (0.4, 0.3, 0.15),

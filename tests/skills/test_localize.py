@@ -1,5 +1,6 @@
 """Precise localization: touching a box from several sides recovers where it is, its size and yaw."""
 
+import itertools
 import math
 from collections import Counter
 from collections.abc import Iterator
@@ -16,7 +17,10 @@ from scipy.optimize import approx_fprime
 from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
 from skills.hypothesis import Hypothesis
-from skills.localize import LocalizeHypotheses, _with_taxels, wrist_turn
+from skills.localize import LocalizeHypotheses, _known_world, _with_taxels, wrist_turn
+from skills.motion.collision import CollisionModel
+from skills.motion.obstacles import standing_room
+from skills.motion.planner import plan
 from skills.probe import (
     Support,
     Touch,
@@ -26,6 +30,7 @@ from skills.probe import (
     rect_jacobian,
     rect_residuals,
 )
+from skills.workcell import Workcell
 from tasks.episode import Episode, workcell
 from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
 from worlds.scene import PlacedObject
@@ -232,3 +237,36 @@ def test_the_taxel_guard_feels_a_light_held_touch_and_not_the_noise() -> None:
                 stops["felt"] += 1
                 break
     assert stops["held, untouched"] == 0 and stops["felt"] >= 190, stops
+
+
+def test_moves_from_above_keep_over_where_unfound_objects_may_stand() -> None:
+    """From the gripper pointing down to a cane tip's hover, both above everything, the joints'
+    straight line swings the wrist 5 cm down into the table's standing room (seed 11), where an
+    object not found yet may stand; the planned move keeps above it (seed 15's wrist met one at
+    605 N). Re-checked every 5 mm of the joints, and the room taken out of the world again."""
+    cell = Workcell(
+        (0.45, 0.0), (1.2, 0.9), 0.0, (-0.1, 0.8), (0.4, 0.3, 0.15), 0.01, (0.45, 0.98), (-0.38, 0.38), 0.25
+    )
+    localize = LocalizeHypotheses("Localize", cell)
+    localize._world = _known_world(cell, SimpleNamespace(base_position=(0.0, 0.0, 0.0)))
+    down = np.array([2.8230826, -1.1925250, 1.1843125, -1.5606710, -1.5707806, 0.4091543])
+    hover = np.array([3.3787184, -1.1789397, 1.8534362, 0.8962999, -1.5707963, 0.0])
+    room = CollisionModel(
+        [standing_room(cell.region_x, cell.region_y, cell.max_object_height)], clearance=0.0
+    )
+
+    def dense(path: np.ndarray) -> np.ndarray:
+        steps = [path[0]]
+        for a, b in itertools.pairwise(path):
+            n = max(2, int(np.max(np.abs(b - a)) / 0.005))
+            steps += [a + (b - a) * t for t in np.linspace(0.0, 1.0, n)[1:]]
+        return np.array(steps)
+
+    def planned():
+        return plan(localize._world, down, hover, time_budget_s=1.0, seed=0)
+
+    assert room.first_invalid(dense(planned().path)) is not None  # straight through the room
+    result = localize._transit(planned)
+    assert result.ok and room.first_invalid(dense(result.path)) is None
+    assert localize._world.first_invalid(dense(result.path)) is None
+    assert "standing room" not in [o.name for o in localize._world.obstacles]

@@ -52,6 +52,13 @@ class World:
         return self.scenario.world.table.height
 
 
+ROLLING_FRICTION_M = 0.001
+"""Rolling resistance of the objects (m: resisting torque per newton pressing). Without it a
+can left rocking on its rim rolls round on the rim and gains energy until it falls (the
+"Euler's disk" artefact): seed 10's 25 cm can, touched to a 3 deg tilt, fell 7 s later with
+nothing near it. 1 mm is 3 % of what tips a 6 cm wide can, and damps the rim rolling."""
+
+
 def configure_physics(client: BulletClient, physics_hz: int) -> None:
     client.resetSimulation()
     client.setGravity(0, 0, -9.81)
@@ -167,7 +174,14 @@ def _spawn(client: BulletClient, spec, index: int, rng: np.random.Generator, bas
         client.resetBasePositionAndOrientation(body, (0, 0, base_z - lo[2] + 0.001), (0, 0, 0, 1))
     if mass is None:
         mass = client.getDynamicsInfo(body, -1)[0]
-    client.changeDynamics(body, -1, lateralFriction=friction, spinningFriction=0.005, frictionAnchor=1)
+    client.changeDynamics(
+        body,
+        -1,
+        lateralFriction=friction,
+        spinningFriction=0.005,
+        rollingFriction=ROLLING_FRICTION_M,
+        frictionAnchor=1,
+    )
     return body, footprint, height, mass, yaw
 
 

@@ -53,14 +53,21 @@ KEYS = {
     "coverage_key": f"{NAMESPACE}/coverage",
 }
 GRASP_KEYS = ("target_key", "hypotheses_key", "plan_key", "grip_key", "log_key")
-# The final look's hypotheses and what became of them; the rest (the coverage map too) is
-# shared with the first.
-FINAL_KEYS = {
-    "hypotheses_key": f"{NAMESPACE}/final_hypotheses",
-    "results_key": f"{NAMESPACE}/final_object_results",
-    "touches_key": f"{NAMESPACE}/final_probe_touches",
-    "rejected_key": f"{NAMESPACE}/final_rejected",
-}
+
+
+def look_keys(look: str) -> dict[str, str]:
+    """A later look's ("final", "last") own keys: its hypotheses and what became of them; the
+    rest (the coverage map too) is shared with the first."""
+    return {
+        "hypotheses_key": f"{NAMESPACE}/{look}_hypotheses",
+        "results_key": f"{NAMESPACE}/{look}_object_results",
+        "touches_key": f"{NAMESPACE}/{look}_probe_touches",
+        "rejected_key": f"{NAMESPACE}/{look}_rejected",
+    }
+
+
+FINAL_KEYS = look_keys("final")
+LATER_LOOKS = ("final", "last")
 
 
 def failed_leaf(behaviour: py_trees.behaviour.Behaviour) -> tuple[str, str] | None:
@@ -250,17 +257,17 @@ class ForEachObject(MaybeDecorator):
 
 
 def explore_subtree(
-    scenario: Scenario, workcell: Workcell, hypotheses_key: str, final: bool = False
+    scenario: Scenario, workcell: Workcell, hypotheses_key: str, look: str = "first"
 ) -> py_trees.behaviour.Behaviour:
     """Explore: issue 4's cane sweep, contact clustering and localization, under this task's keys.
 
-    The first look leaves the shadows behind the objects it found for the final look
-    (`final`: its own keys), which goes on from the first look's coverage map once those
-    objects are in the bin: cane-tip passes over only what the first look left unexplored.
+    The first look leaves the shadows behind the objects it found for the later looks
+    ("final", "last": each with its own keys), which go on from the coverage map once the
+    objects found before are in the bin: cane-tip passes over only what is left unexplored.
     """
     from tasks.explore_table import explore_subtree as issue4_explore
 
-    prefix = f"{NAMESPACE}/final_" if final else f"{NAMESPACE}/"
+    prefix = f"{NAMESPACE}/" if look == "first" else f"{NAMESPACE}/{look}_"
     keys = {
         "contacts_key": f"{prefix}contacts",
         "coverage_key": f"{NAMESPACE}/coverage",
@@ -271,7 +278,7 @@ def explore_subtree(
         "phases_key": f"{prefix}phases",
         "workcell_key": f"{NAMESPACE}/workcell",
     }
-    return issue4_explore(scenario, workcell, hypotheses_key, keys, shadows=False, resume=final)
+    return issue4_explore(scenario, workcell, hypotheses_key, keys, shadows=False, resume=look != "first")
 
 
 def _only(keys: dict[str, str], names: tuple[str, ...]) -> dict[str, str]:
@@ -318,15 +325,20 @@ def object_subtree(
     return SimTimeout("Object Budget", retry, duration_s=budget_s), retry
 
 
-def clearing(scenario: Scenario, workcell: Workcell, final: bool = False) -> ForEachObject:
-    """For each hypothesis of the first (or the final) look: pick it and place it in the bin."""
+def clearing(scenario: Scenario, workcell: Workcell, look: str = "first") -> ForEachObject:
+    """For each hypothesis of a look: pick it and place it in the bin."""
     grasp = skill_params(scenario, "grasp", GraspParams)
     place = skill_params(scenario, "place", PlaceParams)
     localize = skill_params(scenario, "localize", LocalizeParams)
-    keys = {**KEYS, **(FINAL_KEYS if final else {})}
+    keys = {**KEYS, **(look_keys(look) if look != "first" else {})}
     per_object, attempts = object_subtree(workcell, grasp, place, localize, keys, attempts=3, budget_s=150.0)
+    names = {
+        "first": "For Each Object",
+        "final": "For Each Object Left",
+        "last": "For Each Object Found Last",
+    }
     return ForEachObject(
-        "For Each Object Left" if final else "For Each Object",
+        names[look],
         per_object,
         attempts,
         keys["hypotheses_key"],
@@ -337,13 +349,48 @@ def clearing(scenario: Scenario, workcell: Workcell, final: bool = False) -> For
     )
 
 
+class ClearedAny(py_trees.behaviour.Behaviour):
+    """Whether a look put any object in the bin: what it took away may have hidden another
+    (the shadow behind it was swept before, with it standing there)."""
+
+    def __init__(self, name: str, results_key: str) -> None:
+        super().__init__(name)
+        self.bb = self.attach_blackboard_client(name)
+        self.bb.register_key("results", Access.READ, remap_to=results_key)
+
+    def update(self) -> Status:
+        results = self.bb.get("results") if self.bb.exists("results") else None
+        cleared = sum(bool(r["cleared"]) for r in results or [])
+        self.feedback_message = f"{cleared} cleared"
+        return Status.SUCCESS if cleared else Status.FAILURE
+
+
 def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviour:
+    def later_look(look: str, name: str) -> py_trees.behaviour.Behaviour:
+        return py_trees.composites.Sequence(
+            name,
+            memory=True,
+            children=[
+                explore_subtree(scenario, workcell, look_keys(look)["hypotheses_key"], look),
+                clearing(scenario, workcell, look),
+            ],
+        )
+
+    # Once the final look's objects are gone, a last look over the shadows they cast then.
+    last_look = py_trees.composites.Sequence(
+        "Then",
+        memory=True,
+        children=[
+            ClearedAny("Cleared Any?", FINAL_KEYS["results_key"]),
+            later_look("last", "Last Look"),
+        ],
+    )
     final_look = py_trees.composites.Sequence(
         "Final Look",
         memory=True,
         children=[
-            explore_subtree(scenario, workcell, FINAL_KEYS["hypotheses_key"], final=True),
-            clearing(scenario, workcell, final=True),
+            later_look("final", "Look Again"),
+            py_trees.decorators.FailureIsSuccess("Looked Last", last_look),
         ],
     )
     return py_trees.composites.Sequence(
@@ -365,7 +412,7 @@ def evaluate(
 ) -> tuple[str, str, dict[str, Any]]:
     """Success: every object in the bin and none broken; per-object attempts and failures reported."""
     first = [{**r, "look": "first"} for r in results.get("object_results") or []]
-    last = [{**r, "look": "final"} for r in results.get("final_object_results") or []]
+    last = [{**r, "look": look} for look in LATER_LOOKS for r in results.get(f"{look}_object_results") or []]
     per_object = first + last
     log: GraspLog | None = results.get("log")
     objects = verdict["objects"]
@@ -374,14 +421,17 @@ def evaluate(
     # objects no look found (the judge's count of objects not in the bin decides how many).
     failures = [
         {"hypothesis": r["hypothesis"], "reason": r["failures"][-1] if r["failures"] else "unknown"}
-        for r in last + first
+        for r in [*reversed(last), *first]
         if not r["cleared"]
     ]
     left = len(objects) - binned
     failures = failures[:left] + [{"hypothesis": None, "reason": "Explore: object not found"}] * max(
         0, left - len(failures)
     )
-    hypotheses = [*(results.get("hypotheses") or []), *(results.get("final_hypotheses") or [])]
+    hypotheses = [
+        *(results.get("hypotheses") or []),
+        *(h for look in LATER_LOOKS for h in results.get(f"{look}_hypotheses") or []),
+    ]
     broken = [o["name"] for o in objects if o["broken"]]
     extra = {
         "objects": objects,
@@ -398,7 +448,11 @@ def evaluate(
         "grasp_events": log.events if log else [],
         "phases_s": {
             **(results.get("phases") or {}),
-            **{f"final {k}": v for k, v in (results.get("final_phases") or {}).items()},
+            **{
+                f"{look} {k}": v
+                for look in LATER_LOOKS
+                for k, v in (results.get(f"{look}_phases") or {}).items()
+            },
         },
     }
     if status != Status.SUCCESS:

@@ -138,7 +138,7 @@ def _final_look_after(tmp_path: Path, unexplored_m: float) -> tuple[Episode, dic
     can = np.array(episode.judge.world.objects[0].initial_position[:2])
     first = CoverageMap(cell, skill_params(scn, "sweep", SweepParams))
     first.covered[:] = np.hypot(first.x - can[0], first.y - can[1]) > unexplored_m
-    look = explore_subtree(scn, cell, FINAL_KEYS["hypotheses_key"], final=True)
+    look = explore_subtree(scn, cell, FINAL_KEYS["hypotheses_key"], "final")
     root = py_trees.composites.Sequence(
         "Test", memory=True, children=[Put(KEYS["coverage_key"], first), CalibrateSkin(), look]
     )
@@ -161,3 +161,25 @@ def test_the_final_look_does_not_sweep_again_what_the_first_covered(tmp_path: Pa
     _, found = _final_look_after(tmp_path, unexplored_m=0.0)
     assert found["hypotheses"] == []
     assert found["phases"]["sweep"] < 1.0, found["phases"]
+
+
+def test_a_last_look_follows_only_a_final_look_that_cleared_something() -> None:
+    """What the final look took away may have hidden another object (seed 20: a can behind the
+    box that the final look found); a final look that found nothing is not repeated."""
+    from tasks.clear_table import FINAL_KEYS, ClearedAny
+
+    scenario = load_scenario(SCENARIO_DIR / "three_objects.yaml", tasks=task_names())
+    names = [b.name for b in get_task("clear_table").build(scenario, workcell(scenario)).iterate()]
+    assert names.index("Look Again") < names.index("Cleared Any?") < names.index("Last Look")
+    storage = py_trees.blackboard.Blackboard.storage
+    for results, status in (
+        (None, Status.FAILURE),
+        ([{"cleared": False}], Status.FAILURE),
+        ([{"cleared": False}, {"cleared": True}], Status.SUCCESS),
+    ):
+        py_trees.blackboard.Blackboard.clear()
+        if results is not None:
+            storage[FINAL_KEYS["results_key"]] = results
+        check = ClearedAny("Cleared Any?", FINAL_KEYS["results_key"])
+        check.tick_once()
+        assert check.status == status

@@ -1144,6 +1144,8 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return False
         guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
         yield _Move("over", result.path, self.params.approach_speed_m_s, guard, tool=False)
+        if not self._arrived():
+            return False
         yield from self._line_to(pose[:3, 3], self.params.return_speed_m_s, "settle")
         return True
 
@@ -1169,6 +1171,17 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return False
         guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
         yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False)
+        return self._arrived()
+
+    def _arrived(self) -> bool:
+        """Whether the planned move just made got where it was going. A touch on the way (a
+        pad's blip, or something not known) stops it short, and what was to follow would start
+        from there: seed 53's cane tip, stopped by a blip of pad 10 70 cm short, was lowered
+        from there across the table onto a box and rose off it unguarded, tipping it."""
+        result = self._result
+        if result is not None and result.touched:
+            self.feedback_message = f"stopped on the way: {result.reason}"
+            return False
         return True
 
     def _transit(self, planned: Callable[[], PlanResult]) -> PlanResult:

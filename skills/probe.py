@@ -99,14 +99,6 @@ def _rect_distance(points: np.ndarray, cx: float, cy: float, ha: float, hb: floa
     return outside + inside
 
 
-def _rect_support(normals: np.ndarray, cx: float, cy: float, ha: float, hb: float, yaw: float) -> np.ndarray:
-    """The rectangle's least extent along each direction (rows): min over its outline of p . normal."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    along = np.abs(normals[:, 0] * c + normals[:, 1] * s)
-    across = np.abs(-normals[:, 0] * s + normals[:, 1] * c)
-    return cx * normals[:, 0] + cy * normals[:, 1] - ha * along - hb * across
-
-
 SPAN_MARGIN_M = 0.02  # a rectangle's side may exceed the touches' widest spread by this much
 OUTLIER_M = 0.004  # a touch this far off the fitted outline is dropped (up to two of them)
 
@@ -164,51 +156,98 @@ def circle_residuals(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offset
 
 def circle_jacobian(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """d circle_residuals / dx, in closed form (numerical differences cost six times the work)."""
+    n = len(pts)
     d = pts - x[:2]
     dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
-    on = np.column_stack([-d[:, 0] / dist, -d[:, 1] / dist, -np.ones(len(pts))])
-    side = np.column_stack([normals, np.full(len(normals), -np.sign(x[2]) if x[2] else -1.0)])
-    return np.vstack([on, side])
+    jac = np.empty((n + len(normals), 3))
+    jac[:n, 0], jac[:n, 1], jac[:n, 2] = -d[:, 0] / dist, -d[:, 1] / dist, -1.0
+    jac[n:, :2], jac[n:, 2] = normals, -np.sign(x[2]) if x[2] else -1.0
+    return jac
 
 
 def rect_residuals(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """A rectangle (cx, cy, a, b, yaw): the points' signed distances off it, then the supports'."""
-    on = _rect_distance(pts, x[0], x[1], abs(x[2]), abs(x[3]), x[4])
-    side = _rect_support(normals, x[0], x[1], abs(x[2]), abs(x[3]), x[4]) - offsets
-    return np.concatenate([on, side])
+    return _RectFit(pts, normals, offsets).residuals(x)
 
 
 def rect_jacobian(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """d rect_residuals / dx, in closed form (piecewise: outside a corner, a side, or inside)."""
-    cx, cy, a, b, yaw = x
-    c, s = math.cos(yaw), math.sin(yaw)
-    sa, sb = (1.0 if a >= 0 else -1.0), (1.0 if b >= 0 else -1.0)
-    d = pts - (cx, cy)
-    u = d[:, 0] * c + d[:, 1] * s
-    v = -d[:, 0] * s + d[:, 1] * c
-    su, sv = np.sign(u), np.sign(v)
-    zero = np.zeros(len(pts))
-    # dX, dY by (cx, cy, a, b, yaw), where X = |u| - |a| and Y = |v| - |b|
-    dx = np.column_stack([-su * c, -su * s, np.full(len(pts), -sa), zero, su * v])
-    dy = np.column_stack([sv * s, -sv * c, zero, np.full(len(pts), -sb), -sv * u])
-    big_x, big_y = np.abs(u) - abs(a), np.abs(v) - abs(b)
-    px, py = np.maximum(big_x, 0.0), np.maximum(big_y, 0.0)
-    out = np.hypot(px, py)
-    outside = out > 0.0
-    on = np.where((big_x >= big_y)[:, None], dx, dy)  # inside: the nearer side
-    on[outside] = (px[outside, None] * dx[outside] + py[outside, None] * dy[outside]) / out[outside, None]
-    along = normals[:, 0] * c + normals[:, 1] * s
-    across = -normals[:, 0] * s + normals[:, 1] * c
-    side = np.column_stack(
-        [
-            normals[:, 0],
-            normals[:, 1],
-            -sa * np.abs(along),
-            -sb * np.abs(across),
-            -abs(a) * np.sign(along) * across + abs(b) * np.sign(across) * along,
-        ]
-    )
-    return np.vstack([on, side])
+    return _RectFit(pts, normals, offsets).jacobian(x)
+
+
+class _RectFit:
+    """`rect_residuals` and `rect_jacobian` of one set of points and supports, sharing their work.
+
+    The least-squares solver asks for the Jacobian at the x whose residuals it has just
+    computed, a few dozen times per fit: the points' and the supports' coordinates in the
+    rectangle's frame are worked out once per x, as columns of one array, so that each step
+    is one numpy operation on all of them (the same products and sums, element by element,
+    as `_rect_distance`). A support's residual is the rectangle's least extent along its
+    normal, cx n0 + cy n1 - |a| |along| - |b| |across|, less its offset.
+    """
+
+    def __init__(self, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> None:
+        self._n = len(pts)
+        self._pts = pts
+        self._normals = normals
+        self._offsets = offsets
+        # Rows: the points relative to the centre (filled in per x), then the supports' normals.
+        self._rows = np.vstack([pts, normals])
+        self._key: bytes | None = None
+
+    def _at(self, x: np.ndarray) -> None:
+        key = x.tobytes()
+        if key == self._key:
+            return
+        self._key = key
+        n, rows = self._n, self._rows
+        cx, cy, a, b, yaw = x
+        c, s = math.cos(yaw), math.sin(yaw)
+        rows[:n] = self._pts - (cx, cy)
+        # (u, v) = (r0 c + r1 s, -r0 s + r1 c): for the points their coordinates, for the
+        # supports their normal's components along and across the rectangle.
+        terms = rows[:, :, None] * np.array([[c, -s], [s, c]])
+        self._uv = uv = terms[:, 0] + terms[:, 1]
+        self._abs_uv = np.abs(uv)
+        self._signs = np.sign(uv)
+        self._half = half = (abs(a), abs(b))
+        self._sides = (1.0 if a >= 0 else -1.0), (1.0 if b >= 0 else -1.0)
+        self._cs, self._center = (c, s), (cx, cy)
+        self._xy = xy = self._abs_uv[:n] - half  # X = |u| - |a|, Y = |v| - |b|
+        self._beyond = beyond = np.maximum(xy, 0.0)
+        self._corner = np.hypot(beyond[:, 0], beyond[:, 1])  # distance outside the rectangle
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        self._at(x)
+        n = self._n
+        res = np.empty(len(self._rows))
+        np.add(self._corner, np.minimum(self._xy.max(axis=1), 0.0), out=res[:n])
+        centre = self._normals * self._center
+        extent = self._abs_uv[n:] * self._half
+        res[n:] = centre[:, 0] + centre[:, 1] - extent[:, 0] - extent[:, 1] - self._offsets
+        return res
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        self._at(x)
+        n, (a, b), (sa, sb), (c, s) = self._n, self._half, self._sides, self._cs
+        uv, signs = self._uv, self._signs
+        # d(X, Y) by (cx, cy, a, b, yaw), per point: rows (n, 2 for X and Y, 5)
+        d = np.empty((n, 2, 5))
+        d[:, :, 0] = signs[:n] * (-c, s)
+        d[:, :, 1] = signs[:n] * (-s, -c)
+        d[:, :, 2:4] = ((-sa, 0.0), (0.0, -sb))
+        d[:, :, 4] = signs[:n] * uv[:n, ::-1] * (1.0, -1.0)  # (su v, -sv u)
+        jac = np.empty((len(self._rows), 5))
+        xy, corner = self._xy, self._corner
+        jac[:n] = np.where((xy[:, 0] >= xy[:, 1])[:, None], d[:, 0], d[:, 1])  # inside: the nearer side
+        weighted = self._beyond[:, :, None] * d  # outside: (X+ dX + Y+ dY) / the corner distance
+        np.divide(weighted[:, 0] + weighted[:, 1], corner[:, None], out=jac[:n], where=corner[:, None] > 0.0)
+        side = jac[n:]
+        side[:, :2] = self._normals
+        side[:, 2:4] = self._abs_uv[n:] * (-sa, -sb)
+        turn = signs[n:] * (-a, b) * uv[n:, ::-1]
+        side[:, 4] = turn[:, 0] + turn[:, 1]
+        return jac
 
 
 def _fit(
@@ -239,20 +278,16 @@ def _fit(
     # reach much beyond the touches' spread (the probes went all round the object).
     span = float(np.max(np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)))
     best = None
+    rect = _RectFit(pts, normals, offsets)
     for yaw0 in np.linspace(0.0, math.pi / 2, 7, endpoint=False):
         c, s = math.cos(yaw0), math.sin(yaw0)
         rel = pts - guess
         ha0 = float(np.max(np.abs(rel @ (c, s))))
         hb0 = float(np.max(np.abs(rel @ (-s, c))))
         sol = least_squares(
-            rect_residuals,
-            (*guess, ha0, hb0, yaw0),
-            jac=rect_jacobian,
-            args=data,
-            loss="soft_l1",
-            f_scale=0.003,
+            rect.residuals, (*guess, ha0, hb0, yaw0), jac=rect.jacobian, loss="soft_l1", f_scale=0.003
         )
-        rms = float(np.sqrt(np.mean(rect_residuals(sol.x, *data) ** 2)))
+        rms = float(np.sqrt(np.mean(rect.residuals(sol.x) ** 2)))
         if 2 * max(abs(sol.x[2]), abs(sol.x[3])) > span + SPAN_MARGIN_M:
             continue
         if best is None or rms < best[0]:

@@ -73,10 +73,13 @@ class CoverageMap:
         grow = max(0.0, p.object_min_half_width - FREE_MARGIN_M) if strict else p.object_min_half_width
         return footprint(shape, p.min_object_height, grow, self.pads)
 
-    def _reach(self, shape: ArmShape, strict: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Per cell and disc: whether the disc's ring reaches the cell's radius, and the angular half-span."""
+    def _reach(
+        self, shape: ArmShape, strict: bool = False, cells: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Per cell (all, or those indexed) and disc: whether the disc's ring reaches the cell's
+        radius, and the angular half-span."""
         fp = self._footprint(shape, strict)
-        r = self.r[:, None]
+        r = (self.r if cells is None else self.r[cells])[:, None]
         rho, w = fp.rho[None, :], fp.width[None, :]
         ok = np.abs(r - rho) <= w
         cos = np.clip((r * r + rho * rho - w * w) / (2 * r * np.maximum(rho, 1e-6)), -1.0, 1.0)
@@ -92,38 +95,53 @@ class CoverageMap:
         return new
 
     def mark_sweep(self, shape: ArmShape, pan_a: float, pan_b: float) -> int:
-        """Cover what the shape's low discs passed over while the base turned from pan_a to pan_b."""
+        """Cover what the shape's low discs passed over while the base turned from pan_a to pan_b.
+
+        Only the cells not marked yet are measured: a marked one stays so.
+        """
         new = 0
         for strict in (False, True):
             fp = self._footprint(shape, strict)
             if len(fp.rho) == 0:
                 return 0
             lo, hi = sorted((heading(pan_a), heading(pan_b)))
-            ok, half = self._reach(shape, strict)
-            rel = np.remainder(self.phi[:, None] - fp.phi[None, :] - lo + math.pi, math.tau) - math.pi
-            hit = (ok & (rel >= -half) & (rel <= (hi - lo) + half)).any(axis=1)
+            cells = np.flatnonzero(~(self.free if strict else self.covered))
+            ok, half = self._reach(shape, strict, cells)
+            rel = np.remainder(self.phi[cells, None] - fp.phi[None, :] - lo + math.pi, math.tau) - math.pi
+            hit = np.zeros(len(self.x), dtype=bool)
+            hit[cells] = (ok & (rel >= -half) & (rel <= (hi - lo) + half)).any(axis=1)
             new += self._mark(hit, strict)
         return new
 
     def mark_reaches(self, shapes: list[ArmShape], pan: float) -> int:
         """Cover what the shapes' low discs passed over at one pan (a reach changed, the base still).
 
-        `shapes` are samples of the travelled stretch, closer than the discs are wide.
+        `shapes` are samples of the travelled stretch, closer than the discs are wide. A cell
+        marked already, or hit by an earlier sample, stays so: only the others are measured.
         """
         new = 0
-        cells = np.stack([self.x, self.y], axis=1)
         for strict in (False, True):
+            marked = self.free if strict else self.covered
             hit = np.zeros(len(self.x), dtype=bool)
             for shape in shapes:
                 fp = self._footprint(shape, strict)
                 if len(fp.rho) == 0:
                     continue
-                angle = fp.phi + heading(pan)
-                discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
-                d = np.linalg.norm(cells[:, None, :] - discs[None, :, :], axis=2)
-                hit |= (d <= fp.width[None, :]).any(axis=1)
+                cells = np.flatnonzero(~(marked | hit))
+                hit[cells] = self._near_discs(cells, fp, heading(pan)).any(axis=1)
             new += self._mark(hit, strict)
         return new
+
+    def _near_discs(self, cells: np.ndarray, fp, head: float) -> np.ndarray:
+        """(cells, discs): whether each cell's centre lies in each disc of fp turned to `head`.
+
+        The distance is `np.linalg.norm` of the difference, written out on the two
+        coordinates (the same sum of the same squares, without the third axis).
+        """
+        angle = fp.phi + head
+        dx = self.x[cells][:, None] - fp.rho * np.cos(angle)
+        dy = self.y[cells][:, None] - fp.rho * np.sin(angle)
+        return np.sqrt(dx * dx + dy * dy) <= fp.width
 
     def mark_band(self, start: np.ndarray, stop: np.ndarray, half_width: float) -> int:
         """Cover what a tool's straight front passed over: from start to stop (x, y), half_width across.
@@ -176,11 +194,8 @@ class CoverageMap:
         no object. There the arm may come down briskly: nothing can stand under it.
         """
         fp = footprint(shape, max_height, reach_m, self.pads, inset=False)
-        angle = fp.phi + heading(pan)
-        discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
-        cells = np.stack([self.x, self.y], axis=1)
-        near = np.linalg.norm(cells[:, None, :] - discs[None, :, :], axis=2) <= fp.width[None, :]
-        return bool(np.all(self.covered[near.any(axis=1)]))
+        uncovered = np.flatnonzero(~self.covered)  # only these can spoil it
+        return not self._near_discs(uncovered, fp, heading(pan)).any()
 
     @staticmethod
     def _clear(fp, head: float, points: np.ndarray, distance: float) -> bool:

@@ -1373,13 +1373,14 @@ def window_load(grid: np.ndarray, rest: np.ndarray) -> np.ndarray:
     from noise far better than the pad's total.
     """
     excess = np.asarray(grid, dtype=float) - rest
-    padded = np.pad(excess, ((0, 0), (1, 1), (1, 1)))
-    blocks = sum(
-        padded[:, 1 + dr : padded.shape[1] - 1 + dr, 1 + dc : padded.shape[2] - 1 + dc]
-        for dr in (-1, 0, 1)
-        for dc in (-1, 0, 1)
-    )
-    return blocks.reshape(len(excess), -1).max(axis=1)
+    fingers, rows, cols = excess.shape
+    padded = np.zeros((fingers, rows + 2, cols + 2))  # np.pad's zeros, without its dispatch
+    padded[:, 1:-1, 1:-1] = excess
+    blocks = np.zeros_like(excess)
+    for dr in range(3):
+        for dc in range(3):
+            blocks += padded[:, dr : dr + rows, dc : dc + cols]
+    return blocks.reshape(fingers, -1).max(axis=1)
 
 
 def _pads_in(reason: str) -> list[int]:

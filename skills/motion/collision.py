@@ -330,18 +330,18 @@ def _sweep_rule(robot: _Robot, body_a: str, body_b: str) -> str | None:
     ia = [robot.parts.index(p) for p in a]
     ib = [robot.parts.index(p) for p in b]
     objects = {i: fcl.CollisionObject(_geometry(robot.parts[i].shape), fcl.Transform()) for i in ia + ib}
-    distances = []
+    apart = step / 2 * lever + 1e-3
+    touching_everywhere = apart_everywhere = True
     for pose in poses:
         for i, obj in objects.items():
             obj.setRotation(pose[i, :3, :3])
             obj.setTranslation(pose[i, :3, 3])
-        distances.append(_min_distance([objects[i] for i in ia], [objects[i] for i in ib]))
-    distances = np.array(distances)
-    if np.all(distances <= 0.0):
-        return "by construction"
-    if np.all(distances > step / 2 * lever + 1e-3):
-        return "cannot touch"
-    return None
+        distance = _min_distance([objects[i] for i in ia], [objects[i] for i in ib])
+        touching_everywhere &= distance <= 0.0
+        apart_everywhere &= distance > apart
+        if not (touching_everywhere or apart_everywhere):
+            return None  # neither rule can hold: the rest of the sweep would not change that
+    return "by construction" if touching_everywhere else "cannot touch"
 
 
 def _construction_pairs(robot: _Robot, candidates: Iterable[tuple[str, str]]) -> set[tuple[str, str]]:

@@ -124,6 +124,9 @@ class Robot:
         self._contacts = client.getContactPoints
         self._joint_states = client.getJointStates
         self._set_arm = client.setJointMotorControlArray
+        self._set_finger = client.setJointMotorControl2
+        self._link_state = client.getLinkState
+        self._matrix = client.getMatrixFromQuaternion
         self._ft_noise = np.repeat([config.ft_force_noise_n, config.ft_torque_noise_nm], 3)
         self._arm_sent = False
         self._gripper_sent = False
@@ -213,13 +216,17 @@ class Robot:
         return self._snapshot
 
     def _take_snapshot(self) -> Snapshot:
+        # The mean as ndarray.mean computes it (the sum, then one division), minus its dispatch;
+        # read-only, so that the snapshot holds it without a copy.
+        wrench = np.add.reduce(self._wrench_samples, axis=0) / len(self._wrench_samples)
+        wrench.setflags(write=False)
         return Snapshot(
             time=self.time,
             q=_frozen_array(self._q_list),
             qd=_frozen_array(self._qd_list),
             pad_pressure=self.skin.pressure,
             taxels=self._taxels,
-            wrench=self._wrench_samples.mean(axis=0),
+            wrench=wrench,
             gripper_width=self._width,
             gripper_force=self._force_now,
             grip_detected=self._grip_detected(),
@@ -300,7 +307,7 @@ class Robot:
             half = self._width_cmd / 2
             for j in self._fingers:
                 # maxVelocity here, never changeDynamics(maxJointVelocity): that one caps the whole arm.
-                self._c.setJointMotorControl2(
+                self._set_finger(
                     self.id,
                     j,
                     pb.POSITION_CONTROL,
@@ -396,12 +403,15 @@ class Robot:
         This is what the sensor reads after the usual tool-weight compensation (the gripper's own
         weight and, at these speeds, its inertia are what compensation removes).
         """
-        state = self._c.getLinkState(self.id, self._ft_link)
+        state = self._link_state(self.id, self._ft_link)
         origin = np.asarray(state[4])
-        rot = np.asarray(self._c.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        rot = np.asarray(self._matrix(state[5])).reshape(3, 3)
         rows = np.array([(cp[9], *cp[7], cp[10], *cp[11], cp[12], *cp[13], *cp[5]) for cp in contacts])
         # Force on the robot: the normal on B points towards A (the robot); plus both frictions.
-        f = rows[:, :1] * rows[:, 1:4] + rows[:, 4:5] * rows[:, 5:8] + rows[:, 8:9] * rows[:, 9:12]
+        # Rows (magnitude, direction) three times over: one product for the three terms.
+        terms = rows[:, :12].reshape(-1, 3, 4)
+        terms = terms[:, :, :1] * terms[:, :, 1:]
+        f = terms[:, 0] + terms[:, 1] + terms[:, 2]
         force = f.sum(axis=0)
         torque = _cross(rows[:, 12:15] - origin, f).sum(axis=0)
         return np.concatenate([rot.T @ force, rot.T @ torque])
@@ -425,8 +435,8 @@ class Robot:
         contacts = self._tip_contacts[k]
         if not contacts:
             return self._grid.read(_NO_POINTS, _NO_POINTS, _NO_POINTS, self._rng, out)
-        state = self._c.getLinkState(self.id, self._tip_links[k])
-        rot = np.array(self._c.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        state = self._link_state(self.id, self._tip_links[k])
+        rot = np.array(self._matrix(state[5])).reshape(3, 3)
         local = (np.array([c[0] for c in contacts]) - np.array(state[4])) @ rot
         fn = np.array([c[1] for c in contacts])
         # Pad frame: z runs along the finger towards its tip, x across; row 0 nearest the body.
@@ -478,14 +488,14 @@ def _max_abs(values: Sequence[float]) -> float:
     return largest
 
 
+_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])  # (y, z, x) and (z, x, y) columns
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """`np.cross` of two (n, 3) arrays: the same products and differences, without its axis
-    handling (which cost more than the products for a handful of contacts)."""
-    cross = np.empty_like(a)
-    cross[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    cross[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    cross[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return cross
+    handling (which cost more than the products for a handful of contacts), all three
+    components at once: (a_y b_z - a_z b_y, a_z b_x - a_x b_z, a_x b_y - a_y b_x)."""
+    return a.take(_NEXT, axis=1) * b.take(_AFTER, axis=1) - a.take(_AFTER, axis=1) * b.take(_NEXT, axis=1)
 
 
 def _frozen_array(values: Sequence[float]) -> np.ndarray:

@@ -66,4 +66,7 @@ class Snapshot:
 
     def __post_init__(self) -> None:
         for name in ("q", "qd", "pad_pressure", "taxels", "wrench"):
-            object.__setattr__(self, name, _frozen(getattr(self, name)))
+            value = getattr(self, name)
+            frozen = _frozen(value)
+            if frozen is not value:  # the robot's arrays are kept as they are
+                object.__setattr__(self, name, frozen)

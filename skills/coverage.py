@@ -128,11 +128,11 @@ class CoverageMap:
                 if len(fp.rho) == 0:
                     continue
                 cells = np.flatnonzero(~(marked | hit))
-                hit[cells] = self._near_discs(cells, fp, heading(pan)).any(axis=1)
+                hit[cells] = self.near_discs(cells, fp, heading(pan)).any(axis=1)
             new += self._mark(hit, strict)
         return new
 
-    def _near_discs(self, cells: np.ndarray, fp, head: float) -> np.ndarray:
+    def near_discs(self, cells: np.ndarray, fp, head: float) -> np.ndarray:
         """(cells, discs): whether each cell's centre lies in each disc of fp turned to `head`.
 
         The distance is `np.linalg.norm` of the difference, written out on the two
@@ -195,7 +195,7 @@ class CoverageMap:
         """
         fp = footprint(shape, max_height, reach_m, self.pads, inset=False)
         uncovered = np.flatnonzero(~self.covered)  # only these can spoil it
-        return not self._near_discs(uncovered, fp, heading(pan)).any()
+        return not self.near_discs(uncovered, fp, heading(pan)).any()
 
     @staticmethod
     def _clear(fp, head: float, points: np.ndarray, distance: float) -> bool:

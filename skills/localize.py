@@ -828,11 +828,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 if pad.shape.kind != "cylinder" or bottom > min(tops.max(), self._z_clear):
                     continue
                 half = pad.shape.size[1] / 2
-                for t in (-half, 0.0, half):
-                    point = T[:2, 3] + t * T[:2, 2]
-                    gap = np.linalg.norm(centres - point, axis=1) - radii - pad.shape.size[0]
-                    gap[tops < bottom - 0.01] = np.inf  # this pad passes over that one
-                    worst = max(worst, float(-gap.min()))
+                points = T[:2, 3] + np.array([[-half], [0.0], [half]]) * T[:2, 2]  # its ends and middle
+                gap = np.linalg.norm(centres - points[:, None, :], axis=2) - radii - pad.shape.size[0]
+                gap[:, tops < bottom - 0.01] = np.inf  # this pad passes over that one
+                worst = max(worst, float(-gap.min()))
         return worst
 
     def _top(self, h: Hypothesis, u: np.ndarray, s_in: float, pan: float) -> Iterator[_Step]:
@@ -882,15 +881,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         if coverage is None:
             return False
         fp = footprint(shape, self.workcell.max_object_height, 0.0, tuple(range(11)), inset=False)
-        angle = fp.phi + heading(pan)
-        discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
-        cells = np.stack([coverage.x, coverage.y], axis=1)
         # Covered: an object standing there would have been felt (the hypotheses are checked apart).
-        for centre, width in zip(discs, fp.width, strict=True):
-            near = np.linalg.norm(cells - centre, axis=1) <= width
-            if near.any() and not np.all(coverage.covered[near] | coverage.explained[near]):
-                return False
-        return True
+        # Only a cell neither covered nor explained can spoil it.
+        unknown = np.flatnonzero(~(coverage.covered | coverage.explained))
+        return not coverage.near_discs(unknown, fp, heading(pan)).any()
 
     def _tip_rise(self, pan: float) -> Iterator[_Step]:
         """Straight up from a cane-tip pose into its hover twin (the reach kept)."""

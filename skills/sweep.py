@@ -110,9 +110,12 @@ def speed_scale(q_from: np.ndarray, q_to: np.ndarray, speed_m_s: float) -> float
     if not np.any(dq):
         return 1.0
     travel = 0.0
+    end, b = math.nan, None
     for s in np.linspace(0.0, 1.0, 6)[:-1]:
-        a = _pad_points(q_from + s * dq)
-        b = _pad_points(q_from + (s + 0.2) * dq)
+        # A fifth's start is mostly the last one's end, to the bit: its pads are known then.
+        a = b if s == end else _pad_points(q_from + s * dq)
+        end = s + 0.2
+        b = _pad_points(q_from + end * dq)
         travel = max(travel, float(np.max(np.linalg.norm(b - a, axis=1))) * 5.0)
     travel += 0.06 * float(np.max(np.abs(dq)))  # the pads' own radius turning
     limiting = float(np.max(np.abs(dq) / np.array(rm.MAX_VELOCITY)))

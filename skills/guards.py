@@ -40,17 +40,26 @@ def make_guard(spec: GuardSpec, calibration: SkinCalibration | None, start: Snap
         pressed = calibration.touched(start.pad_pressure)
         already[pressed] = calibration.excess(start.pad_pressure)[pressed]
 
+        last: list = [None, None, None]  # the reading, the baseline it was judged on, the verdict
+
         def pads(snap: Snapshot) -> str | None:
-            calibration.update(snap.time, snap.pad_pressure)
-            excess = calibration.excess(snap.pad_pressure)
+            pressure = snap.pad_pressure
+            # The pads sample at 25 Hz, the guard runs at 60: the same reading (the same read-only
+            # array) against an unchanged baseline gives the same verdict; the update skips it too.
+            if pressure is last[0] and calibration.baseline is last[1]:
+                return last[2]
+            calibration.update(snap.time, pressure)
+            excess = calibration.excess(pressure)
             over = [
                 int(i)
-                for i in calibration.touched(snap.pad_pressure)
+                for i in calibration.touched(pressure)
                 if i in watched and excess[i] > already[i] + calibration.margin[i]
             ]
-            if not over:
-                return None
-            return "pad " + ",".join(f"{i} (+{excess[i]:.1f} Pa)" for i in over)
+            verdict = "pad " + ",".join(f"{i} (+{excess[i]:.1f} Pa)" for i in over) if over else None
+            # Kept only for a reading whose values cannot change (read-only, owning its data).
+            if isinstance(pressure, np.ndarray) and not pressure.flags.writeable and pressure.base is None:
+                last[:] = pressure, calibration.baseline, verdict
+            return verdict
 
         checks.append(pads)
     if spec.taxel_force_n is not None:

@@ -63,27 +63,27 @@ class Judge:
     def control_update(self, time: float) -> None:
         """Once per control period: how far objects were pushed, whether they fell."""
         for obj, watch in self._watched:
-            xyz, tilt = self._raw_pose(obj)  # floats: numpy costs more than this arithmetic
+            xyz, orn = self._base_pose(obj.body)
             pos = np.array(xyz)
             if not watch.track or _norm(pos - watch.track[-1][1]) > TRACK_STEP_M:
                 watch.track.append((time, pos))
-            in_bin = self._in_bin(xyz)
-            if not in_bin:
+            if not self._in_bin(xyz):
                 moved = math.dist(xyz[:2], obj.initial_position[:2])
                 watch.max_displacement = max(watch.max_displacement, moved)
-            if watch.toppled_at is None and tilt > TOPPLE_TILT_DEG and not in_bin:
-                watch.toppled_at = time
+                # The tilt only matters until the object has toppled (or lies in the bin).
+                if watch.toppled_at is None and self._tilt(orn) > TOPPLE_TILT_DEG:
+                    watch.toppled_at = time
 
     def _pose(self, obj: PlacedObject) -> tuple[np.ndarray, float]:
         """Position, and tilt of the object's z axis from the vertical (deg)."""
-        xyz, tilt = self._raw_pose(obj)
-        return np.array(xyz), tilt
+        xyz, orn = self._base_pose(obj.body)
+        return np.array(xyz), self._tilt(orn)
 
-    def _raw_pose(self, obj: PlacedObject) -> tuple[tuple[float, float, float], float]:
-        pos, orn = self._base_pose(obj.body)
+    def _tilt(self, orn: tuple[float, float, float, float]) -> float:
+        """The tilt (deg) of a body's z axis from the vertical, in floats (numpy costs more)."""
         up_z = self._matrix(orn)[8]  # row-major 3x3: element (2, 2) is the z of the object's z axis
         # min/max is np.clip on one float (NaN stays NaN), without numpy's dispatch.
-        return pos, math.degrees(math.acos(min(max(up_z, -1.0), 1.0)))
+        return math.degrees(math.acos(min(max(up_z, -1.0), 1.0)))
 
     def _in_bin(self, pos: np.ndarray | tuple[float, float, float]) -> bool:
         (x, y), (sx, sy, sz) = self._bin

@@ -336,11 +336,16 @@ class Robot:
         """One pass over the robot's contact points: the pads' forces go to the skin model and the
         fingertips' points are kept for the taxels; returns the largest unrequested normal force,
         its link, and the contacts distal to the F/T sensor."""
+        points = self._contacts(bodyA=self.id)
+        if not points:  # the usual step: the arm touches nothing
+            self.skin.step(self.dt, self._no_pad_force)
+            self._tip_contacts = [[], []]
+            return 0.0, -1, []
         pad_force: list[float] | None = None  # summed in contact order, as an array would
         tips: list[list[tuple[tuple[float, float, float], float]]] = [[], []]
         tool_contacts = []
         worst, worst_link = 0.0, -1
-        for cp in self._contacts(bodyA=self.id):
+        for cp in points:
             link, fn = cp[3], cp[9]
             pad = self._pad_links.get(link)
             if pad is not None:

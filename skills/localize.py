@@ -1324,7 +1324,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         snap = robot.sense()
         probing = isinstance(self._step, _Move) and self._step.taxel_n is not None
         if not probing and (
-            not self._taxel_history or not np.array_equal(snap.taxels, self._taxel_history[-1])
+            not self._taxel_history
+            or (  # each taxel frame is a new read-only array: the same one is the same reading
+                snap.taxels is not self._taxel_history[-1]
+                and not np.array_equal(snap.taxels, self._taxel_history[-1])
+            )
         ):
             self._taxel_history.append(
                 snap.taxels

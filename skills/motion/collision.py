@@ -331,8 +331,18 @@ def _sweep_rule(robot: _Robot, body_a: str, body_b: str) -> str | None:
     ib = [robot.parts.index(p) for p in b]
     objects = {i: fcl.CollisionObject(_geometry(robot.parts[i].shape), fcl.Transform()) for i in ia + ib}
     apart = step / 2 * lever + 1e-3
+    # Poses where the parts' enclosing spheres are already further apart than that need no
+    # exact distance: it can only be larger (the margin is far above fcl's tolerance).
+    radius = _enclosing_radius(robot)
+    centres = poses[:, :, :3, 3]
+    gaps = np.linalg.norm(centres[:, ia][:, :, None] - centres[:, ib][:, None], axis=-1)
+    gaps -= radius[ia][:, None] + radius[ib][None, :]
+    surely_apart = gaps.min(axis=(1, 2)) > apart + _SPHERE_MARGIN_M
     touching_everywhere = apart_everywhere = True
-    for pose in poses:
+    for pose, far in zip(poses, surely_apart, strict=True):
+        if far:
+            touching_everywhere = False
+            continue
         for i, obj in objects.items():
             obj.setRotation(pose[i, :3, :3])
             obj.setTranslation(pose[i, :3, 3])
@@ -344,8 +354,19 @@ def _sweep_rule(robot: _Robot, body_a: str, body_b: str) -> str | None:
     return "by construction" if touching_everywhere else "cannot touch"
 
 
+_SPHERE_MARGIN_M = 1e-4  # enclosing spheres this far apart: the shapes surely do not touch
+
+
+def _enclosing_radius(robot: _Robot) -> np.ndarray:
+    """Per part, the radius of a sphere about its pose's origin that holds the whole shape."""
+    return np.linalg.norm(robot.part_half, axis=1)
+
+
 def _construction_pairs(robot: _Robot, candidates: Iterable[tuple[str, str]]) -> set[tuple[str, str]]:
-    """Candidate pairs in contact in most seeded random configurations: adjacent by construction."""
+    """Candidate pairs in contact in most seeded random configurations: adjacent by construction.
+
+    A pair whose enclosing spheres are apart cannot collide: only the others go to fcl.
+    """
     candidates = set(candidates)
     objects = [fcl.CollisionObject(_geometry(p.shape), fcl.Transform()) for p in robot.parts]
     rng = np.random.default_rng(_CONSTRUCTION_SEED)
@@ -356,14 +377,21 @@ def _construction_pairs(robot: _Robot, candidates: Iterable[tuple[str, str]]) ->
         if _pair_key(robot.parts[i].body, robot.parts[j].body) in candidates
     ]
     request = fcl.CollisionRequest()
+    first, second = np.array(pairs, dtype=int).reshape(-1, 2).T
+    radius = _enclosing_radius(robot)
+    reach = radius[first] + radius[second] + _SPHERE_MARGIN_M
     counts: dict[tuple[str, str], int] = {}
     for q in qs:
         poses = robot.poses(np.eye(4), q, float(rng.uniform(0, MAX_GRIPPER_WIDTH)))
         for obj, pose in zip(objects, poses, strict=True):
             obj.setRotation(pose[:3, :3])
             obj.setTranslation(pose[:3, 3])
+        centres = poses[:, :3, 3]
+        may_touch = np.linalg.norm(centres[first] - centres[second], axis=1) <= reach
         touching = set()
-        for i, j in pairs:
+        for (i, j), may in zip(pairs, may_touch.tolist(), strict=True):
+            if not may:
+                continue
             key = _pair_key(robot.parts[i].body, robot.parts[j].body)
             if key not in touching and fcl.collide(objects[i], objects[j], request, fcl.CollisionResult()):
                 touching.add(key)

@@ -837,11 +837,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 if pad.shape.kind != "cylinder" or bottom > min(tops.max(), self._z_clear):
                     continue
                 half = pad.shape.size[1] / 2
-                for t in (-half, 0.0, half):
-                    point = T[:2, 3] + t * T[:2, 2]
-                    gap = np.linalg.norm(centres - point, axis=1) - radii - pad.shape.size[0]
-                    gap[tops < bottom - 0.01] = np.inf  # this pad passes over that one
-                    worst = max(worst, float(-gap.min()))
+                points = T[:2, 3] + np.array([[-half], [0.0], [half]]) * T[:2, 2]  # its ends and middle
+                gap = np.linalg.norm(centres - points[:, None, :], axis=2) - radii - pad.shape.size[0]
+                gap[:, tops < bottom - 0.01] = np.inf  # this pad passes over that one
+                worst = max(worst, float(-gap.min()))
         return worst
 
     def _top(self, h: Hypothesis, u: np.ndarray, s_in: float, pan: float) -> Iterator[_Step]:
@@ -891,15 +890,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         if coverage is None:
             return False
         fp = footprint(shape, self.workcell.max_object_height, 0.0, tuple(range(11)), inset=False)
-        angle = fp.phi + heading(pan)
-        discs = np.stack([fp.rho * np.cos(angle), fp.rho * np.sin(angle)], axis=1)
-        cells = np.stack([coverage.x, coverage.y], axis=1)
         # Covered: an object standing there would have been felt (the hypotheses are checked apart).
-        for centre, width in zip(discs, fp.width, strict=True):
-            near = np.linalg.norm(cells - centre, axis=1) <= width
-            if near.any() and not np.all(coverage.covered[near] | coverage.explained[near]):
-                return False
-        return True
+        # Only a cell neither covered nor explained can spoil it.
+        unknown = np.flatnonzero(~(coverage.covered | coverage.explained))
+        return not coverage.near_discs(unknown, fp, heading(pan)).any()
 
     def _tip_rise(self, pan: float) -> Iterator[_Step]:
         """Straight up from a cane-tip pose into its hover twin (the reach kept)."""
@@ -1373,7 +1367,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         snap = robot.sense()
         probing = isinstance(self._step, _Move) and self._step.taxel_n is not None
         if not probing and (
-            not self._taxel_history or not np.array_equal(snap.taxels, self._taxel_history[-1])
+            not self._taxel_history
+            or (  # each taxel frame is a new read-only array: the same one is the same reading
+                snap.taxels is not self._taxel_history[-1]
+                and not np.array_equal(snap.taxels, self._taxel_history[-1])
+            )
         ):
             self._taxel_history.append(
                 snap.taxels
@@ -1416,13 +1414,14 @@ def window_load(grid: np.ndarray, rest: np.ndarray) -> np.ndarray:
     from noise far better than the pad's total.
     """
     excess = np.asarray(grid, dtype=float) - rest
-    padded = np.pad(excess, ((0, 0), (1, 1), (1, 1)))
-    blocks = sum(
-        padded[:, 1 + dr : padded.shape[1] - 1 + dr, 1 + dc : padded.shape[2] - 1 + dc]
-        for dr in (-1, 0, 1)
-        for dc in (-1, 0, 1)
-    )
-    return blocks.reshape(len(excess), -1).max(axis=1)
+    fingers, rows, cols = excess.shape
+    padded = np.zeros((fingers, rows + 2, cols + 2))  # np.pad's zeros, without its dispatch
+    padded[:, 1:-1, 1:-1] = excess
+    blocks = np.zeros_like(excess)
+    for dr in range(3):
+        for dc in range(3):
+            blocks += padded[:, dr : dr + rows, dc : dc + cols]
+    return blocks.reshape(fingers, -1).max(axis=1)
 
 
 def _pads_in(reason: str) -> list[int]:

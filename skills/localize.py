@@ -945,13 +945,19 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             tried += 1
             landed = yield from self._body_top(point, yaw, h)
             # Pressed near the bottom's edge: the top reaches out beyond it; land again over
-            # where it pressed, until the top presses near the middle (its centre).
+            # where it pressed, until the top presses near the middle (its centre). A finger
+            # stopped on something: a top stands under that finger; the bottom lands there
+            # (unless the bottom has felt a top already: a finger then met its rim).
             for _ in range(2):
                 if landed is None or np.linalg.norm(landed[1] - point) < 0.02 or self._over_budget():
                     break
                 point = landed[1]
-                landed = (yield from self._body_top(point, yaw, h)) or landed
-            if landed is not None:
+                again = yield from self._body_top(point, yaw, h)
+                if again is not None and (again[0] is not None or landed[0] is None):
+                    landed = again
+                elif landed[0] is None:
+                    landed = None
+            if landed is not None and landed[0] is not None:
                 top, hit = landed
                 break
         if hit is None:
@@ -969,7 +975,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         finger too high, and the fingers would come down onto it again). Pressed a little
         firmer and held still, the wrench says where under the flat bottom the top pressed
         (`skills.top_press`): its centre, to a few mm, so the fingers then come down clear of
-        its rim. None: no top there.
+        its rim. None: no top there; (None, the finger's xy): a finger's end stopped on
+        something below the tallest top, where the bottom may land instead. No guard stops a
+        rigid finger end gently (the arm's stiffness: 365, 118 and 65 N on a can's top at 3, 1
+        and 0.5 cm/s, in the first physics step), so the next landing puts the soft bottom there.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -996,6 +1005,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         high = what != "top"
         landed = None
         felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
+        if result.touched and result.reason.startswith("taxels") and what in ("descend", "top"):
+            tcp = self._tcp(result.snap)
+            side = -1.0 if result.reason.startswith("taxels right") else 1.0  # the left finger is +y
+            finger = tcp[:2, 3] + side * tcp[:2, 1] * result.snap.gripper_width / 2
+            landed = (None, finger)
         if result.touched and felt and not high:
             z_tcp = float(self._tcp(result.snap)[2, 3])
             wrench, bottom = yield from self._firm_wrench()

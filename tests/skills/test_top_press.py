@@ -65,3 +65,42 @@ def test_from_above_a_top_met_at_the_bottoms_edge_is_found_and_the_outline_probe
         assert not report["toppled"] and report["max_moved_m"] < 0.01
     finally:
         episode.client.disconnect()
+
+
+CAN = "{name: can, shape: cylinder, radius: 0.04, height: 0.2, mass: 0.3, friction: 0.9}"
+
+
+def _from_above(tmp_path, spec: str, off_across: float, localize_class=_NoLowApproach):
+    """Localize one object from above, its hypothesis off_across off it across the arm's line
+    (along which the open fingers close): the object, its true centre, and what was found."""
+    scn = scenario(tmp_path, [spec], region=(0.79, 0.81, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    obj = episode.judge.world.objects[0]
+    centre = np.array(obj.initial_position[:2])
+    radial = centre / np.linalg.norm(centre)
+    guess = centre + off_across * np.array([-radial[1], radial[0]])
+    h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 1, (0.02, 0.02), tuple(radial))
+    key = "/explore/hypotheses"
+    root = py_trees.composites.Sequence(
+        "Probe",
+        memory=True,
+        children=[CalibrateSkin(), Put(key, [h]), localize_class("Localize", workcell(scn))],
+    )
+    with_tree(episode, root)
+    try:
+        assert run_until_done(episode, 120) == py_trees.common.Status.SUCCESS
+        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        report = episode.judge.evaluate()["objects"][0]
+    finally:
+        episode.client.disconnect()
+    return obj, centre, found, report
+
+
+def test_from_above_a_finger_stopped_on_a_top_sends_the_soft_bottom_there(tmp_path):
+    # 6.5 cm off across the line: a finger's rigid end, 7.5 cm out, comes down onto the can's
+    # top. Before: that landing was only "no top here", the next one along the line met the
+    # rim with the bottom's corner, no straddle felt a side, and a guess 4 cm off was kept.
+    _, centre, found, report = _from_above(tmp_path, CAN, 0.065)
+    assert found.localized and found.probes >= 2
+    assert math.dist(found.position, centre) < 0.025
+    assert not report["toppled"] and report["max_moved_m"] < 0.01

@@ -282,7 +282,9 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
 
     Reads: `contacts_key` (list[Contact]), `coverage_key` (CoverageMap), and the hypotheses
     already on `hypotheses_key`: localized ones are kept, and contacts they explain (within
-    `explained_m` of their footprint) are not clustered again. `rejected_key`: names of
+    `explained_m` of their footprint) are not clustered again; one pinned by a side at most
+    (`Hypothesis.explains` False) explains none, and is replaced by what its contacts
+    become, if anything. `rejected_key`: names of
     hypotheses probing found nothing at; their contacts touched different objects (they
     are not grouped together again), or, a lone contact, nothing worth probing again.
     Writes: `hypotheses_key` (list[Hypothesis]), `labels_key` (cluster index per contact, -1 noise),
@@ -320,7 +322,8 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         contacts = list(self.bb.get("contacts") or []) if self.bb.exists("contacts") else []
         known = list(self.bb.get("hypotheses") or []) if self.bb.exists("hypotheses") else []
-        kept = [h for h in known if h.localized]
+        kept = [h for h in known if h.explains]
+        unsure = [h for h in known if h.localized and not h.explains]
         coverage = self.bb.get("coverage") if self.bb.exists("coverage") else None
         if coverage is None:
             self.feedback_message = "no coverage map: nothing swept"
@@ -366,10 +369,14 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
         groups = {
             h.name: [i for j, i in enumerate(fresh) if assignment[j] == k] for k, h in enumerate(renamed)
         }
+        # Probed but pinned by one side at most: its contacts were clustered again; it stays
+        # only if they went into no new hypothesis (nothing better stands for that object).
+        taken = {i for j, i in enumerate(fresh) if assignment[j] >= 0}
+        stays = [h for h in unsure if not set(memory["groups"].get(h.name, ())) & taken]
         memory["groups"] = {**memory["groups"], **groups}
         memory["used"] = sorted(used)
         self.bb.members = memory
-        self.bb.hypotheses = kept + renamed
+        self.bb.hypotheses = kept + renamed + stays
         self.bb.labels = labels
         listed = ", ".join(names)
         self.feedback_message = f"{len(renamed)} new from {len(fresh)} contacts, {len(kept)} known: {listed}"

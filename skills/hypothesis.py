@@ -12,6 +12,9 @@ from dataclasses import asdict, dataclass, replace
 
 from skills.motion.obstacles import BoxObstacle, hypothesis_obstacle
 
+UNSURE_CONFIDENCE = 0.3
+"""A localized hypothesis no more confident than this was pinned down by one side at most."""
+
 
 @dataclass(frozen=True)
 class Hypothesis:
@@ -49,6 +52,16 @@ class Hypothesis:
 
     def with_(self, **changes: object) -> Hypothesis:
         return replace(self, **changes)
+
+    @property
+    def explains(self) -> bool:
+        """Whether it accounts for the contacts near its outline: localized, by two sides or more.
+
+        Probed but pinned by one side at most (a top felt, or the near side only), it stays
+        for planning and the report, but contacts near it are clustered again: seed 143's
+        guess, 10 cm off the can, explained the can's later contact away.
+        """
+        return self.localized and self.confidence > UNSURE_CONFIDENCE
 
     def obstacle(self, margin: float, default_height: float, table_z: float = 0.0) -> BoxObstacle:
         """The hypothesis as a box the planner keeps clear of, grown by margin (and by its uncertainty)."""

@@ -50,7 +50,7 @@ from robots.kinematics import fk
 from robots.robot import Guard, Robot
 from robots.snapshot import MotionState, Snapshot
 from skills.guards import GuardSpec, make_guard
-from skills.hypothesis import Hypothesis
+from skills.hypothesis import UNSURE_CONFIDENCE, Hypothesis
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import bin_obstacles, table_obstacle
@@ -341,7 +341,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
 
     def _duplicate(self, position: tuple[float, float], margin: float) -> bool:
         """Whether a position lies within the outline of an object localized already."""
-        return any(_inside(position, h, margin) for h in self._hypotheses() if h.localized)
+        return any(_inside(position, h, margin) for h in self._hypotheses() if h.explains)
 
     def _over_budget(self) -> bool:
         assert self._robot is not None
@@ -649,6 +649,20 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         height = float(height) if height is not None else h.height
         if fit is not None and max(fit.size) > 2 * self.params.max_half_width + 0.02:
             fit = None  # beyond the size class: touches no one outline explains (one a blip)
+        if fit is None and n <= 1:
+            # A top felt and no side, or only the near one (pad 8 is 22 cm long across the line):
+            # where the object stands is still a guess (seed 143: the bottom's corner on a rim
+            # 10 cm off; 138: a top at the bottom's edge, 9 cm across the line), so it explains
+            # no contact (`Hypothesis.explains`); the next clustering takes its contacts up
+            # again with whatever else was felt there.
+            return h.with_(
+                position=(float(centre[0]), float(centre[1])),
+                height=height,
+                localized=True,
+                probes=n,
+                confidence=min(h.confidence, UNSURE_CONFIDENCE),
+                uncertainty=(0.05, 0.05),
+            )
         if fit is None:  # too few touches for a shape: the near side and the top pin it down
             return h.with_(
                 position=(float(centre[0]), float(centre[1])),

@@ -7,9 +7,10 @@ import py_trees
 import pytest
 
 from robots.frames import pad_poses
-from skills.clustering import ClusterParams, cluster_contacts
+from skills.clustering import ClusterContacts, ClusterParams, cluster_contacts
 from skills.contact import estimate_contact, pad_motion
 from skills.coverage import CoverageMap
+from skills.hypothesis import UNSURE_CONFIDENCE, Hypothesis
 from skills.sweep import SweepTable
 from skills.sweep_plan import ArmShape, SweepParams, pan_for
 from skills.workcell import Workcell
@@ -92,3 +93,48 @@ def test_a_blip_beside_real_contacts_does_not_join_or_split_them():
     middle = 0.5 * sum(math.atan2(p[1], p[0]) for p in pads)
     centre_heading = math.atan2(hypotheses[0].position[1], hypotheses[0].position[0])
     assert centre_heading == pytest.approx(middle, abs=0.02)
+
+
+def _cluster_again(known: Hypothesis) -> list[str]:
+    """Cluster New Contacts over two touches of one object, `known` probed from the first
+    clustering of them: the names of the hypotheses it hands on."""
+    shape, _ = _blip()
+    coverage = CoverageMap(WORKCELL, SweepParams())
+    touches = []
+    for pan, turn in ((pan_for(-0.42), 1.0), (pan_for(-0.18), -1.0)):
+        q = shape.pose(pan)
+        qd = np.zeros(6)
+        qd[0] = turn
+        touches.append(estimate_contact(5, 0.0, q, pad_motion(5, q, qd), qd=qd))
+    (first,), _ = cluster_contacts(touches, np.stack([coverage.x, coverage.y], axis=1), coverage.free)
+    keys = {
+        "contacts_key": "/t/contacts",
+        "coverage_key": "/t/coverage",
+        "hypotheses_key": "/t/hypotheses",
+        "labels_key": "/t/labels",
+        "rejected_key": "/t/rejected",
+        "members_key": "/t/members",
+    }
+    behaviour = ClusterContacts("Cluster New Contacts", **keys)
+    writer = py_trees.blackboard.Client(name="set-up")
+    values = {
+        "contacts_key": touches,
+        "coverage_key": coverage,
+        "hypotheses_key": [known.with_(position=first.position, size=first.size, yaw=first.yaw)],
+        "rejected_key": [],
+        "members_key": {"groups": {"h0": [0, 1]}, "apart": [], "dropped": [], "used": ["h0"], "learnt": []},
+    }
+    for key, value in values.items():
+        writer.register_key(keys[key], access=py_trees.common.Access.WRITE)
+        writer.set(keys[key], value)
+    behaviour.tick_once()
+    return [h.name for h in py_trees.blackboard.Blackboard.storage["/t/hypotheses"]]
+
+
+def test_a_hypothesis_pinned_by_one_side_at_most_explains_no_contact():
+    probed = Hypothesis("h0", (0.0, 0.0), (0.06, 0.06), 0.0, localized=True, probes=8, confidence=0.94)
+    assert _cluster_again(probed) == ["h0"]  # its contacts are its own: nothing new
+    # A top felt from above and no side (seed 143): its contacts are clustered again, and what
+    # they become stands for the object in its place (before: it explained them away).
+    unsure = probed.with_(probes=0, confidence=UNSURE_CONFIDENCE)
+    assert _cluster_again(unsure) == ["h1"]

@@ -104,3 +104,18 @@ def test_from_above_a_finger_stopped_on_a_top_sends_the_soft_bottom_there(tmp_pa
     assert found.localized and found.probes >= 2
     assert math.dist(found.position, centre) < 0.025
     assert not report["toppled"] and report["max_moved_m"] < 0.01
+
+
+class _NumbFingers(_NoLowApproach):
+    """The finger pads feel no side (as when the top met was another's rim, 10 cm off)."""
+
+    def _straddle(self, *args, **kwargs):
+        return []
+        yield
+
+
+def test_from_above_a_top_but_no_side_felt_explains_nothing(tmp_path):
+    # Before: kept as localized (confidence 0.6), so its footprint explained away the contacts
+    # of the object really there (seed 143's can, never found).
+    _, _, found, _ = _from_above(tmp_path, BOX, 0.0, _NumbFingers)
+    assert found.localized and found.probes == 0 and not found.explains

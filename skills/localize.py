@@ -135,6 +135,7 @@ class _Move:
     guard: GuardSpec | None
     tool: bool = True
     taxel_n: float | None = None  # also stop when a finger pad feels this much (debounced)
+    against: np.ndarray | None = None  # world direction of travel: stop when held back along it
 
 
 @dataclass
@@ -1090,13 +1091,15 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         if free > 0.005:
             quick = np.array([*(centre + free * u), z])
             yield from self._line_to(
-                quick, p.approach_probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n
+                quick, p.approach_probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n, against=True
             )
             if self._result is not None and self._result.touched:
                 pass  # touched early: handled below as the touch
         end = np.array([*(centre + (width / 2 + beyond) * u), z])
         if self._result is None or not self._result.touched or free <= 0.005:
-            yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
+            yield from self._line_to(
+                end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n, against=True
+            )
         # Only the finger ahead felt something, barely: most often its rest reading had drifted
         # over a long slow slide (nothing stands beyond it where it came from). Once, from a
         # fresh rest: a real touch there presses harder at once and stops it again.
@@ -1109,7 +1112,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             and float(window_load(result.snap.taxels, self._rest_taxels()).max()) < 2 * taxel_n
         ):
             self._taxel_history.clear()
-            yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
+            yield from self._line_to(
+                end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n, against=True
+            )
         result = self._result
         assert result is not None
         touch = None
@@ -1266,8 +1271,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         guard: GuardSpec | None = None,
         check: bool = True,
         taxel_n: float | None = None,
+        against: bool = False,
     ) -> Iterator[_Step]:
-        """A straight tool line to xyz, orientation kept."""
+        """A straight tool line to xyz, orientation kept; `against`: stopped when the wrist feels
+        the tool held back along the line (`_with_push`)."""
         assert self._robot is not None and self._probe_world is not None and self._world is not None
         snap = self._robot.sense()
         target = self._tcp(snap)
@@ -1280,7 +1287,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             self._result = _Result(False, f"no line: {line.reason}", snap, speed)
             return
         guard = guard if guard is not None else GuardSpec(ALL_PADS, wrench_force_n=15.0)
-        yield _Move(what, _decimate(line.path, self._base()), speed, guard, taxel_n=taxel_n)
+        way = None
+        if against:
+            way = np.asarray(xyz, dtype=float) - self._tcp(snap)[:3, 3]
+            way = way / max(float(np.linalg.norm(way)), 1e-9)
+        yield _Move(what, _decimate(line.path, self._base()), speed, guard, taxel_n=taxel_n, against=way)
 
     def _sync_obstacles(self, exclude: str | None = None) -> None:
         """Every hypothesis (but `exclude`, being touched) as a box the planner keeps clear of."""
@@ -1340,6 +1351,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         guard = make_guard(step.guard, calibration, start) if step.guard else None
         if step.taxel_n is not None:
             guard = _with_taxels(guard, self._rest_taxels(start), step.taxel_n)
+        if step.against is not None:
+            tcp = self._tcp(start)
+            guard = _with_push(guard, tcp[:3, :3].T @ step.against)
         self._motion_id = robot.execute(trajectory, guard)
         self.feedback_message = step.what
         return True
@@ -1464,6 +1478,30 @@ def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard
             ]
             if light:
                 return f"taxels {'+'.join(light)} ({mean.max():.2f} N held)"
+        return guard(snap) if guard is not None else None
+
+    return check
+
+
+PUSH_FRAMES = 8  # control periods of wrench averaged for the held-back check
+PUSH_N = 1.0  # ... over this, against the motion: 5 sigma of that mean's noise (1 N per sample)
+
+
+def _with_push(guard: Guard | None, way: np.ndarray) -> Guard:
+    """Add a held-back check to a guard: the wrist's force against `way` (a unit vector in
+    the sensor frame), averaged over the last PUSH_FRAMES control periods, over PUSH_N.
+
+    A finger's outer face has no taxels: sliding on, it pushed a 20 cm box over with 1.2 N
+    (seed 149), far below the wrench guard's 5 N; the mean of eight periods is quiet enough
+    (0.18 N) to stop at 1 N. The wrench reads zero untouched (the tool's weight compensated):
+    a single reading as the rest would add its noise (0.5 N) to every check.
+    """
+    frames: deque[float] = deque(maxlen=PUSH_FRAMES)
+
+    def check(snap: Snapshot) -> str | None:
+        frames.append(-float(snap.wrench[:3] @ way))
+        if len(frames) == PUSH_FRAMES and sum(frames) / PUSH_FRAMES > PUSH_N:
+            return f"held back ({sum(frames) / PUSH_FRAMES:.2f} N)"
         return guard(snap) if guard is not None else None
 
     return check

@@ -119,3 +119,34 @@ def test_from_above_a_top_but_no_side_felt_explains_nothing(tmp_path):
     # of the object really there (seed 143's can, never found).
     _, _, found, _ = _from_above(tmp_path, BOX, 0.0, _NumbFingers)
     assert found.localized and found.probes == 0 and not found.explains
+
+
+POST = "{name: post, shape: cylinder, radius: 0.02, height: 0.18, mass: 0.3, friction: 0.9}"
+TALL = "{name: tall, shape: box, size: [0.06, 0.06, 0.22], yaw_deg: 0, mass: 0.3, friction: 0.9}"
+
+
+def test_a_finger_sliding_on_into_a_box_it_cannot_feel_stops_before_tipping_it(tmp_path):
+    # A slide carries the leading finger out to 17 cm beyond the centre, its outer face (no
+    # taxels) first: a box standing there, unknown yet, 15 cm off, was pushed over with 1.2 N,
+    # far below the wrench guard's 5 N (seed 149). The wrist's force held back along the slide
+    # stops it.
+    scn = scenario(tmp_path, [POST, TALL], region=(0.79, 0.81, -0.09, 0.09), spacing=0.15, budget=150)
+    episode = started(scn)
+    try:
+        post, tall = episode.judge.world.objects
+        a, b = np.array(post.initial_position[:2]), np.array(tall.initial_position[:2])
+        axis = (b - a) / np.linalg.norm(b - a)  # the first straddle slides towards the box
+        h = Hypothesis("h0", tuple(a), (0.04, 0.04), 0.0, None, 0.05, 0.5, 1, (0.02, 0.02), tuple(axis))
+        key = "/explore/hypotheses"
+        localize = _NoLowApproach("Localize", workcell(scn))
+        root = py_trees.composites.Sequence(
+            "Probe", memory=True, children=[CalibrateSkin(), Put(key, [h]), localize]
+        )
+        with_tree(episode, root)
+        assert run_until_done(episode, 120) == py_trees.common.Status.SUCCESS
+        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        report = {o["name"]: o for o in episode.judge.evaluate()["objects"]}
+        assert not report["tall"]["toppled"] and report["tall"]["max_moved_m"] < 0.02
+        assert math.dist(found.position, a) < 0.02
+    finally:
+        episode.client.disconnect()

@@ -50,7 +50,7 @@ from robots.kinematics import fk
 from robots.robot import Guard, Robot
 from robots.snapshot import MotionState, Snapshot
 from skills.guards import GuardSpec, make_guard
-from skills.hypothesis import Hypothesis
+from skills.hypothesis import UNSURE_CONFIDENCE, Hypothesis
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import bin_obstacles, standing_room, table_obstacle
@@ -135,6 +135,7 @@ class _Move:
     guard: GuardSpec | None
     tool: bool = True
     taxel_n: float | None = None  # also stop when a finger pad feels this much (debounced)
+    against: np.ndarray | None = None  # world direction of travel: stop when held back along it
 
 
 @dataclass
@@ -341,7 +342,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
 
     def _duplicate(self, position: tuple[float, float], margin: float) -> bool:
         """Whether a position lies within the outline of an object localized already."""
-        return any(_inside(position, h, margin) for h in self._hypotheses() if h.localized)
+        return any(_inside(position, h, margin) for h in self._hypotheses() if h.explains)
 
     def _over_budget(self) -> bool:
         assert self._robot is not None
@@ -658,6 +659,20 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         height = float(height) if height is not None else h.height
         if fit is not None and max(fit.size) > 2 * self.params.max_half_width + 0.02:
             fit = None  # beyond the size class: touches no one outline explains (one a blip)
+        if fit is None and n <= 1:
+            # A top felt and no side, or only the near one (pad 8 is 22 cm long across the line):
+            # where the object stands is still a guess (seed 143: the bottom's corner on a rim
+            # 10 cm off; 138: a top at the bottom's edge, 9 cm across the line), so it explains
+            # no contact (`Hypothesis.explains`); the next clustering takes its contacts up
+            # again with whatever else was felt there.
+            return h.with_(
+                position=(float(centre[0]), float(centre[1])),
+                height=height,
+                localized=True,
+                probes=n,
+                confidence=min(h.confidence, UNSURE_CONFIDENCE),
+                uncertainty=(0.05, 0.05),
+            )
         if fit is None:  # too few touches for a shape: the near side and the top pin it down
             return h.with_(
                 position=(float(centre[0]), float(centre[1])),
@@ -948,13 +963,19 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             tried += 1
             landed = yield from self._body_top(point, yaw, h)
             # Pressed near the bottom's edge: the top reaches out beyond it; land again over
-            # where it pressed, until the top presses near the middle (its centre).
+            # where it pressed, until the top presses near the middle (its centre). A finger
+            # stopped on something: a top stands under that finger; the bottom lands there
+            # (unless the bottom has felt a top already: a finger then met its rim).
             for _ in range(2):
                 if landed is None or np.linalg.norm(landed[1] - point) < 0.02 or self._over_budget():
                     break
                 point = landed[1]
-                landed = (yield from self._body_top(point, yaw, h)) or landed
-            if landed is not None:
+                again = yield from self._body_top(point, yaw, h)
+                if again is not None and (again[0] is not None or landed[0] is None):
+                    landed = again
+                elif landed[0] is None:
+                    landed = None
+            if landed is not None and landed[0] is not None:
                 top, hit = landed
                 break
         if hit is None:
@@ -972,7 +993,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         finger too high, and the fingers would come down onto it again). Pressed a little
         firmer and held still, the wrench says where under the flat bottom the top pressed
         (`skills.top_press`): its centre, to a few mm, so the fingers then come down clear of
-        its rim. None: no top there.
+        its rim. None: no top there; (None, the finger's xy): a finger's end stopped on
+        something below the tallest top, where the bottom may land instead. No guard stops a
+        rigid finger end gently (the arm's stiffness: 365, 118 and 65 N on a can's top at 3, 1
+        and 0.5 cm/s, in the first physics step), so the next landing puts the soft bottom there.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -999,6 +1023,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         high = what != "top"
         landed = None
         felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
+        if result.touched and result.reason.startswith("taxels") and what in ("descend", "top"):
+            tcp = self._tcp(result.snap)
+            side = -1.0 if result.reason.startswith("taxels right") else 1.0  # the left finger is +y
+            finger = tcp[:2, 3] + side * tcp[:2, 1] * result.snap.gripper_width / 2
+            landed = (None, finger)
         if result.touched and felt and not high:
             z_tcp = float(self._tcp(result.snap)[2, 3])
             wrench, bottom = yield from self._firm_wrench()
@@ -1065,13 +1094,15 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         if free > 0.005:
             quick = np.array([*(centre + free * u), z])
             yield from self._line_to(
-                quick, p.approach_probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n
+                quick, p.approach_probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n, against=True
             )
             if self._result is not None and self._result.touched:
                 pass  # touched early: handled below as the touch
         end = np.array([*(centre + (width / 2 + beyond) * u), z])
         if self._result is None or not self._result.touched or free <= 0.005:
-            yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
+            yield from self._line_to(
+                end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n, against=True
+            )
         # Only the finger ahead felt something, barely: most often its rest reading had drifted
         # over a long slow slide (nothing stands beyond it where it came from). Once, from a
         # fresh rest: a real touch there presses harder at once and stops it again.
@@ -1084,7 +1115,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             and float(window_load(result.snap.taxels, self._rest_taxels()).max()) < 2 * taxel_n
         ):
             self._taxel_history.clear()
-            yield from self._line_to(end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n)
+            yield from self._line_to(
+                end, p.probe_speed_m_s, "probe", guard, check=False, taxel_n=taxel_n, against=True
+            )
         result = self._result
         assert result is not None
         touch = None
@@ -1275,8 +1308,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         guard: GuardSpec | None = None,
         check: bool = True,
         taxel_n: float | None = None,
+        against: bool = False,
     ) -> Iterator[_Step]:
-        """A straight tool line to xyz, orientation kept."""
+        """A straight tool line to xyz, orientation kept; `against`: stopped when the wrist feels
+        the tool held back along the line (`_with_push`)."""
         assert self._robot is not None and self._probe_world is not None and self._world is not None
         snap = self._robot.sense()
         target = self._tcp(snap)
@@ -1289,7 +1324,11 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             self._result = _Result(False, f"no line: {line.reason}", snap, speed)
             return
         guard = guard if guard is not None else GuardSpec(ALL_PADS, wrench_force_n=15.0)
-        yield _Move(what, _decimate(line.path, self._base()), speed, guard, taxel_n=taxel_n)
+        way = None
+        if against:
+            way = np.asarray(xyz, dtype=float) - self._tcp(snap)[:3, 3]
+            way = way / max(float(np.linalg.norm(way)), 1e-9)
+        yield _Move(what, _decimate(line.path, self._base()), speed, guard, taxel_n=taxel_n, against=way)
 
     def _sync_obstacles(self, exclude: str | None = None) -> None:
         """Every hypothesis (but `exclude`, being touched) as a box the planner keeps clear of."""
@@ -1349,6 +1388,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         guard = make_guard(step.guard, calibration, start) if step.guard else None
         if step.taxel_n is not None:
             guard = _with_taxels(guard, self._rest_taxels(start), step.taxel_n)
+        if step.against is not None:
+            tcp = self._tcp(start)
+            guard = _with_push(guard, tcp[:3, :3].T @ step.against)
         self._motion_id = robot.execute(trajectory, guard)
         self.feedback_message = step.what
         return True
@@ -1478,6 +1520,30 @@ def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard
             ]
             if light:
                 return f"taxels {'+'.join(light)} ({mean.max():.2f} N held)"
+        return guard(snap) if guard is not None else None
+
+    return check
+
+
+PUSH_FRAMES = 8  # control periods of wrench averaged for the held-back check
+PUSH_N = 1.0  # ... over this, against the motion: 5 sigma of that mean's noise (1 N per sample)
+
+
+def _with_push(guard: Guard | None, way: np.ndarray) -> Guard:
+    """Add a held-back check to a guard: the wrist's force against `way` (a unit vector in
+    the sensor frame), averaged over the last PUSH_FRAMES control periods, over PUSH_N.
+
+    A finger's outer face has no taxels: sliding on, it pushed a 20 cm box over with 1.2 N
+    (seed 149), far below the wrench guard's 5 N; the mean of eight periods is quiet enough
+    (0.18 N) to stop at 1 N. The wrench reads zero untouched (the tool's weight compensated):
+    a single reading as the rest would add its noise (0.5 N) to every check.
+    """
+    frames: deque[float] = deque(maxlen=PUSH_FRAMES)
+
+    def check(snap: Snapshot) -> str | None:
+        frames.append(-float(snap.wrench[:3] @ way))
+        if len(frames) == PUSH_FRAMES and sum(frames) / PUSH_FRAMES > PUSH_N:
+            return f"held back ({sum(frames) / PUSH_FRAMES:.2f} N)"
         return guard(snap) if guard is not None else None
 
     return check

@@ -417,8 +417,8 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         order = order[: p.directions]
         # The first straddle, along the line, is safe wherever the object is across it; slide
         # across until the taxels say the fingers' strip runs through the middle of the outline.
-        if not (yield from self._move_above(centre, yaw0)):
-            return h.with_(position=(float(centre[0]), float(centre[1])), height=height, localized=True)
+        if not (yield from self._move_above(centre, yaw0)):  # no path, or stopped on the way
+            return self._refined(h, None, centre, height, len(supports))
         if find_top:
             felt = yield from self._land_on_top(centre, low + 0.02)
             if felt is None:  # nothing under the gripper's bottom: no straddles low down, they

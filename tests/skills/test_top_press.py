@@ -37,6 +37,19 @@ class _NoLowApproach(LocalizeHypotheses):
         return []
 
 
+def _localized(episode, scn, h: Hypothesis, seconds: float, localize_class=None) -> Hypothesis:
+    """Probe h alone (every low approach blocked unless another class is given): what it became."""
+    key = "/explore/hypotheses"
+    localize = (localize_class or _NoLowApproach)("Localize", workcell(scn))
+    root = py_trees.composites.Sequence(
+        "Probe", memory=True, children=[CalibrateSkin(), Put(key, [h]), localize]
+    )
+    with_tree(episode, root)
+    assert run_until_done(episode, seconds) == py_trees.common.Status.SUCCESS
+    (found,) = py_trees.blackboard.Blackboard.storage[key]
+    return found
+
+
 def test_from_above_a_top_met_at_the_bottoms_edge_is_found_and_the_outline_probed(tmp_path):
     scn = scenario(tmp_path, [BOX], region=(0.79, 0.81, -0.01, 0.01), budget=150)
     episode = started(scn)
@@ -48,14 +61,7 @@ def test_from_above_a_top_met_at_the_bottoms_edge_is_found_and_the_outline_probe
         # gripper's bottom (10 cm along that line) lands on the top's near edge only.
         guess = centre - 0.06 * radial
         h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 1, (0.1, 0.04), tuple(radial))
-        key = "/explore/hypotheses"
-        localize = _NoLowApproach("Localize", workcell(scn))
-        root = py_trees.composites.Sequence(
-            "Probe", memory=True, children=[CalibrateSkin(), Put(key, [h]), localize]
-        )
-        with_tree(episode, root)
-        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
-        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        found = _localized(episode, scn, h, 150)
         # The fingers came down either side of it and met its sides, not onto its top (before:
         # no touch at all, and the landing point, 6 cm off, taken for its centre).
         assert found.localized and found.probes >= 2
@@ -85,16 +91,8 @@ def _from_above(tmp_path, spec: str, off_across: float, localize_class=_NoLowApp
     radial = centre / np.linalg.norm(centre)
     guess = centre + off_across * np.array([-radial[1], radial[0]])
     h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 1, (0.02, 0.02), tuple(radial))
-    key = "/explore/hypotheses"
-    root = py_trees.composites.Sequence(
-        "Probe",
-        memory=True,
-        children=[CalibrateSkin(), Put(key, [h]), localize_class("Localize", workcell(scn))],
-    )
-    with_tree(episode, root)
     try:
-        assert run_until_done(episode, 120) == py_trees.common.Status.SUCCESS
-        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        found = _localized(episode, scn, h, 120, localize_class)
         report = episode.judge.evaluate()["objects"][0]
     finally:
         episode.client.disconnect()
@@ -142,14 +140,7 @@ def test_a_finger_sliding_on_into_a_box_it_cannot_feel_stops_before_tipping_it(t
         a, b = np.array(post.initial_position[:2]), np.array(tall.initial_position[:2])
         axis = (b - a) / np.linalg.norm(b - a)  # the first straddle slides towards the box
         h = Hypothesis("h0", tuple(a), (0.04, 0.04), 0.0, None, 0.05, 0.5, 1, (0.02, 0.02), tuple(axis))
-        key = "/explore/hypotheses"
-        localize = _NoLowApproach("Localize", workcell(scn))
-        root = py_trees.composites.Sequence(
-            "Probe", memory=True, children=[CalibrateSkin(), Put(key, [h]), localize]
-        )
-        with_tree(episode, root)
-        assert run_until_done(episode, 120) == py_trees.common.Status.SUCCESS
-        (found,) = py_trees.blackboard.Blackboard.storage[key]
+        found = _localized(episode, scn, h, 120)
         report = {o["name"]: o for o in episode.judge.evaluate()["objects"]}
         assert not report["tall"]["toppled"] and report["tall"]["max_moved_m"] < 0.02
         assert math.dist(found.position, a) < 0.02

@@ -47,7 +47,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from robots import model as rm
 from robots.frames import link_poses, pad_poses
 from robots.kinematics import fk
-from robots.robot import Guard, Robot
+from robots.robot import Robot
 from robots.snapshot import MotionState, Snapshot
 from skills.guards import GuardSpec, make_guard
 from skills.hypothesis import UNSURE_CONFIDENCE, Hypothesis
@@ -59,6 +59,7 @@ from skills.motion.poses import down_pose
 from skills.motion.timing import JointTrajectory
 from skills.move import still_moving
 from skills.probe import FootprintFit, Support, Touch, fit_footprint, taxel_offset
+from skills.probe_guards import window_load, with_push, with_taxels
 from skills.sweep import speed_scale, timed
 from skills.sweep_plan import ArmShape, footprint, heading, hover_shape, pan_for
 from skills.top_press import FINGER_END_BELOW_SENSOR, pressed_point
@@ -1311,7 +1312,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         against: bool = False,
     ) -> Iterator[_Step]:
         """A straight tool line to xyz, orientation kept; `against`: stopped when the wrist feels
-        the tool held back along the line (`_with_push`)."""
+        the tool held back along the line (`skills.probe_guards.with_push`)."""
         assert self._robot is not None and self._probe_world is not None and self._world is not None
         snap = self._robot.sense()
         target = self._tcp(snap)
@@ -1387,10 +1388,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         start = robot.sense()
         guard = make_guard(step.guard, calibration, start) if step.guard else None
         if step.taxel_n is not None:
-            guard = _with_taxels(guard, self._rest_taxels(start), step.taxel_n)
+            guard = with_taxels(guard, self._rest_taxels(start), step.taxel_n)
         if step.against is not None:
             tcp = self._tcp(start)
-            guard = _with_push(guard, tcp[:3, :3].T @ step.against)
+            guard = with_push(guard, tcp[:3, :3].T @ step.against)
         self._motion_id = robot.execute(trajectory, guard)
         self.feedback_message = step.what
         return True
@@ -1448,24 +1449,6 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             self._robot.stop(f"{self.name} cancelled")
 
 
-def window_load(grid: np.ndarray, rest: np.ndarray) -> np.ndarray:
-    """Per finger, the largest force over any 3 x 3 block of taxels, above their rest (N).
-
-    A touch spreads over a few neighbouring taxels, the noise over all 78 of them: a block
-    sum keeps most of a touch and a ninth of the noise's spread, so it tells a light touch
-    from noise far better than the pad's total.
-    """
-    excess = np.asarray(grid, dtype=float) - rest
-    fingers, rows, cols = excess.shape
-    padded = np.zeros((fingers, rows + 2, cols + 2))  # np.pad's zeros, without its dispatch
-    padded[:, 1:-1, 1:-1] = excess
-    blocks = np.zeros_like(excess)
-    for dr in range(3):
-        for dc in range(3):
-            blocks += padded[:, dr : dr + rows, dc : dc + cols]
-    return blocks.reshape(fingers, -1).max(axis=1)
-
-
 def _pads_in(reason: str) -> list[int]:
     """The pads a guard stop names ("pad 7 (+2.7 Pa),9 (...)" -> [7, 9])."""
     if not reason.startswith("pad "):
@@ -1487,66 +1470,6 @@ def _centre_from(supports: list[Support], guess: np.ndarray, half: float) -> np.
         n = normals[0]
         return guess + (offsets[0] + half - float(guess @ n)) * n
     return sol
-
-
-SETTLED_FRAMES = 8  # taxel frames (100 Hz) averaged for the light-touch check
-SETTLED_SHARE = 0.5  # of the probing limit, on that average
-
-
-def _with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard:
-    """Add a finger-pad check to a guard: the strongest 3 x 3 block of taxels over the limit.
-
-    `rest` is the pads' reading untouched, best the mean of several (a single reading's
-    noise would add to the touch's). Or over half the limit on the mean of the last eight
-    frames: a light tall bottle (0.1 kg, 25 cm) pushed 20 cm up tips at 0.14 N, below the
-    limit, and then rolls ahead of the finger without ever pressing harder; averaging cuts
-    the taxels' noise by almost three, so that half the limit is as far above it.
-    """
-    rest = np.asarray(rest, dtype=float)
-    frames: deque[np.ndarray] = deque(maxlen=SETTLED_FRAMES)
-
-    def check(snap: Snapshot) -> str | None:
-        # The finger pads first: a touch they feel is also in the wrist's wrench a moment later.
-        load = window_load(snap.taxels, rest)
-        hit = [side for side, f in zip(("left", "right"), load, strict=True) if f > limit_n]
-        if hit:
-            return f"taxels {'+'.join(hit)} ({load.max():.2f} N)"
-        if not frames or frames[-1] is not snap.taxels:  # a new frame (each is a new array)
-            frames.append(snap.taxels)
-        if len(frames) == SETTLED_FRAMES:
-            mean = window_load(np.mean(frames, axis=0), rest)
-            light = [
-                side for side, f in zip(("left", "right"), mean, strict=True) if f > SETTLED_SHARE * limit_n
-            ]
-            if light:
-                return f"taxels {'+'.join(light)} ({mean.max():.2f} N held)"
-        return guard(snap) if guard is not None else None
-
-    return check
-
-
-PUSH_FRAMES = 8  # control periods of wrench averaged for the held-back check
-PUSH_N = 1.0  # ... over this, against the motion: 5 sigma of that mean's noise (1 N per sample)
-
-
-def _with_push(guard: Guard | None, way: np.ndarray) -> Guard:
-    """Add a held-back check to a guard: the wrist's force against `way` (a unit vector in
-    the sensor frame), averaged over the last PUSH_FRAMES control periods, over PUSH_N.
-
-    A finger's outer face has no taxels: sliding on, it pushed a 20 cm box over with 1.2 N
-    (seed 149), far below the wrench guard's 5 N; the mean of eight periods is quiet enough
-    (0.18 N) to stop at 1 N. The wrench reads zero untouched (the tool's weight compensated):
-    a single reading as the rest would add its noise (0.5 N) to every check.
-    """
-    frames: deque[float] = deque(maxlen=PUSH_FRAMES)
-
-    def check(snap: Snapshot) -> str | None:
-        frames.append(-float(snap.wrench[:3] @ way))
-        if len(frames) == PUSH_FRAMES and sum(frames) / PUSH_FRAMES > PUSH_N:
-            return f"held back ({sum(frames) / PUSH_FRAMES:.2f} N)"
-        return guard(snap) if guard is not None else None
-
-    return check
 
 
 ROUND_DOUBT_RMS_M = 0.0008  # a circle fitting worse than this (cylinders: 0.3-1.0 mm) ...

@@ -51,12 +51,13 @@ from robots.robot import Guard, Robot, Trajectory
 from robots.snapshot import MotionState, Snapshot
 from skills.contact import Contact
 from skills.coverage import CoverageMap
-from skills.localize import _decimate, _tool_speed_scale, window_load
+from skills.localize import _decimate, _tool_speed_scale
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import table_obstacle
 from skills.motion.planner import plan_to_pose
 from skills.move import still_moving
+from skills.probe_guards import window_load
 from skills.sweep import _explained_by, search_client, timed
 from skills.sweep_plan import SweepParams
 from skills.workcell import Workcell

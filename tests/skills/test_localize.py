@@ -17,7 +17,7 @@ from scipy.optimize import approx_fprime
 from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
 from skills.hypothesis import Hypothesis
-from skills.localize import LocalizeHypotheses, _known_world, _with_taxels, wrist_turn
+from skills.localize import LocalizeHypotheses, _known_world, wrist_turn
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import standing_room
 from skills.motion.planner import plan
@@ -30,6 +30,7 @@ from skills.probe import (
     rect_jacobian,
     rect_residuals,
 )
+from skills.probe_guards import with_taxels
 from skills.workcell import Workcell
 from tasks.episode import Episode, workcell
 from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
@@ -226,7 +227,7 @@ def test_the_taxel_guard_feels_a_light_held_touch_and_not_the_noise() -> None:
     stops = Counter()
     for _ in range(200):
         rest = grid.read_untouched(rng, count=2 * 8).reshape(8, 2, 13, 6).mean(axis=0)
-        guard = _with_taxels(None, rest, 0.22)
+        guard = with_taxels(None, rest, 0.22)
         untouched = [guard(SimpleNamespace(taxels=grid.read_untouched(rng, count=2))) for _ in range(100)]
         stops["held, untouched"] += sum(r is not None and "held" in r for r in untouched)
         for _ in range(12):  # 120 ms of the touch

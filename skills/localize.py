@@ -567,9 +567,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             return float(self._tcp(result.snap)[2, 3]) + BODY_ABOVE_TCP + result.speed * TOP_DELAY_S
         return None
 
-    def _top_stages(
-        self, highest: float, z_lowest: float
-    ) -> tuple[tuple[float, float, str, float | None], ...]:
+    def _top_stages(self, highest: float, z_lowest: float) -> tuple[_Stage, ...]:
         """The open gripper's way down onto a top no higher than `highest`: (TCP z, speed, what,
         taxel limit) per stage, down to the TCP at z_lowest.
 
@@ -630,11 +628,10 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             sol, *_ = np.linalg.lstsq(a, np.array([x.offset for x in supports]), rcond=None)
             reach = float(sol[2]) * math.sqrt(2) + 0.006  # a box as wide would reach this far
             offset = float((sol[:2] - centre) @ w)
-        elif fit is None and _one_axis(touches) is not None:
+        elif fit is None and (a := _one_axis(touches)) is not None:
             # Both sides along one closing axis a only (from above, no pads felt a side): the
             # object lies in that strip and, no wider than the size class, within max_half_width
             # across it (a box with sides at most 2 max_half_width, as narrow as felt along a).
-            a = _one_axis(touches)
             along = np.array([t.point for t in touches]) @ a
             c, s = abs(float(a @ w)), abs(float(a[0] * w[1] - a[1] * w[0]))
             reach = float(np.ptp(along)) / 2 * c + p.max_half_width * s + 0.004
@@ -660,28 +657,21 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         height = float(height) if height is not None else h.height
         if fit is not None and max(fit.size) > 2 * self.params.max_half_width + 0.02:
             fit = None  # beyond the size class: touches no one outline explains (one a blip)
-        if fit is None and n <= 1:
-            # A top felt and no side, or only the near one (pad 8 is 22 cm long across the line):
-            # where the object stands is still a guess (seed 143: the bottom's corner on a rim
-            # 10 cm off; 138: a top at the bottom's edge, 9 cm across the line), so it explains
-            # no contact (`Hypothesis.explains`); the next clustering takes its contacts up
-            # again with whatever else was felt there.
+        if fit is None:
+            # Too few touches for a shape. Two sides or more (the near side and the top, or the
+            # pads' sides) pin the centre down; one at most (a top felt and no side, or only the
+            # near one: pad 8 is 22 cm long across the line) leaves it a guess (seed 143: the
+            # bottom's corner on a rim 10 cm off; 138: a top at the bottom's edge, 9 cm across
+            # the line), so it explains no contact (`Hypothesis.explains`) and the next
+            # clustering takes its contacts up again with whatever else was felt there.
+            unsure = n <= 1
             return h.with_(
                 position=(float(centre[0]), float(centre[1])),
                 height=height,
                 localized=True,
                 probes=n,
-                confidence=min(h.confidence, UNSURE_CONFIDENCE),
-                uncertainty=(0.05, 0.05),
-            )
-        if fit is None:  # too few touches for a shape: the near side and the top pin it down
-            return h.with_(
-                position=(float(centre[0]), float(centre[1])),
-                height=height,
-                localized=True,
-                probes=n,
-                confidence=max(h.confidence, 0.6),
-                uncertainty=(0.02, 0.02),
+                confidence=min(h.confidence, UNSURE_CONFIDENCE) if unsure else max(h.confidence, 0.6),
+                uncertainty=(0.05, 0.05) if unsure else (0.02, 0.02),
             )
         spread = 2 * fit.rms + 0.002
         return h.with_(

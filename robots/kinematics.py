@@ -119,6 +119,46 @@ def tool_pose(q: ArrayLike, base: np.ndarray | None = None) -> np.ndarray:
     return fk(q, TOOL_OFFSET, base)
 
 
+def wrist_turn(q5: float, turn: float) -> float:
+    """Wrist 3's goal for a turn of the tool about its axis, within the joint's stops.
+
+    Wrist 3 turns 360 deg each way: where the short way passes a stop, the turn goes round
+    the other way (seed 19 left it past -2 pi, and every straight line from there was a
+    branch jump).
+    """
+    goal = q5 + turn
+    if not LOWER_LIMIT[5] <= goal <= UPPER_LIMIT[5]:
+        goal -= math.copysign(2 * math.pi, goal)
+    return goal
+
+
+def tool_y_yaw(q: ArrayLike, base: np.ndarray | None = None) -> float:
+    """The heading of the tool's y axis (the fingers' closing direction) at q (rad)."""
+    y = tool_pose(q, base)[:3, 1]
+    return math.atan2(y[1], y[0])
+
+
+def wrist_turned(
+    q: ArrayLike, yaw: float, base: np.ndarray | None = None, from_yaw: float | None = None
+) -> np.ndarray | None:
+    """The joints with only wrist 3 turned so that a tool pointing down closes along `yaw`.
+
+    Pointing down, wrist 3 turns the tool about the vertical through the TCP; the sign of
+    that turn against the world's depends on the IK branch: the one that lands is taken.
+    `from_yaw`: the closing direction to turn from (default: the tool's at q, as commanded).
+    None if neither sign lands (the tool does not point down).
+    """
+    q = np.asarray(q, dtype=float)
+    start = tool_y_yaw(q, base) if from_yaw is None else from_yaw
+    turn = math.remainder(yaw - start, 2 * math.pi)
+    for sign in (1.0, -1.0):
+        goal = q.copy()
+        goal[5] = wrist_turn(q[5], sign * turn)
+        if abs(math.remainder(tool_y_yaw(goal, base) - yaw, 2 * math.pi)) < 1e-3:
+            return goal
+    return None
+
+
 def _wrap(theta: float, ref: float, joint: int) -> float | None:
     """The 2*pi-equivalent of ``theta`` nearest ``ref`` inside the joint's limits.
 

@@ -41,10 +41,11 @@ import py_trees
 from py_trees.common import Access, Status
 
 from robots import model as rm
-from robots.kinematics import ik, tool_pose
+from robots.kinematics import ik, tool_pose, tool_y_yaw, wrist_turned
 from robots.snapshot import Snapshot
 from skills.grasp_motion import RobotProcedure, StepFailedError, Steps, timed_line
 from skills.grasp_plan import (
+    AROUND_ROOM_M,
     FINGER_THICKNESS,
     MAX_OPENING,
     PAD_HALF_LENGTH,
@@ -56,6 +57,7 @@ from skills.grasp_plan import (
     as_estimate,
     collision_model,
     down_pose,
+    fingers_around,
     plan_grasp,
 )
 from skills.grasp_state import (
@@ -90,6 +92,8 @@ HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was n
 REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
 CARRY_GRIP_PER_WEIGHT = 2.0  # the weaker finger's force floor for the carry, per newton of weight
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
+CARRY_ABOVE_M = 0.1  # the carry lifts what it holds at most this far above the tallest expected
+TURN_SPEED = 0.3  # joint speed scale of a wrist turn with the open fingers around an object
 PAD_GUARD = GuardSpec()  # every AIRSKIN pad: free-space moves stop on any touch
 
 
@@ -189,12 +193,25 @@ class _GraspBehaviour(RobotProcedure):
         estimates = [as_estimate(h, f"h{i}") for i, h in enumerate(hypotheses or [])]
         return [e for e in estimates if (self.hypotheses_key, e.name) not in self.log.binned]
 
-    def tcp(self) -> np.ndarray:
-        """Where the TCP is commanded to be (m, world)."""
+    def tool(self) -> np.ndarray:
+        """The tool pose the arm is commanded to (4x4, world)."""
         assert self.robot is not None
+        return tool_pose(self.robot.commanded_q, self.base())
+
+    def base(self) -> np.ndarray:
         base = np.eye(4)
         base[2, 3] = self.workcell.table_height
-        return tool_pose(self.robot.commanded_q, base)[:3, 3]
+        return base
+
+    def tcp(self) -> np.ndarray:
+        """Where the TCP is commanded to be (m, world)."""
+        return self.tool()[:3, 3]
+
+    def around(self, target: ObjectEstimate) -> bool:
+        """Whether the open fingers stand around the target at its grasp height already (the
+        last straddle of its localization left them there)."""
+        width = self.snap.gripper_width
+        return fingers_around(self.tool(), width, target, self.params, self.workcell.table_height)
 
     def z_safe(self) -> float:
         """A TCP height whose fingertips pass above every object the size class allows."""
@@ -277,15 +294,18 @@ class PlanGrasp(_GraspBehaviour):
     """
 
     def steps(self) -> Steps:
+        assert self.robot is not None
         target = as_estimate(self.bb.target)
+        # Around it already: the closing direction nearest the one the fingers have.
+        here = tool_y_yaw(self.robot.commanded_q, self.base()) if self.around(target) else None
         try:
-            grasp = plan_grasp(target, self.others(), self.workcell, self.params)
+            grasp = plan_grasp(target, self.others(), self.workcell, self.params, wrist_yaw=here)
         except GraspPlanError as exc:
             raise StepFailedError(str(exc)) from None
         self.bb.plan = grasp
         self.feedback_message = (
             f"close along {math.degrees(grasp.closing_yaw):.0f} deg, open {grasp.opening * 100:.1f} cm, "
-            f"TCP at z {grasp.grasp_z:.3f} m"
+            f"TCP at z {grasp.grasp_z:.3f} m{'' if here is None else ', the fingers around it already'}"
         )
         return
         yield
@@ -301,6 +321,10 @@ class ApproachPregrasp(_GraspBehaviour):
         assert self.robot is not None
         grasp: GraspPlan = self.bb.plan
         yield from self.let_go_of_last_grip()
+        if self.around(grasp.target) and (yield from self.close_in(grasp)):
+            self.log.note(self.snap.time, "grasp from around the object (its probes left the fingers there)")
+            self.feedback_message = "around the object already: at the grasp pose"
+            return
         # The target's current estimate first: a hypothesis of the same name is the stale one.
         model = collision_model(
             self.workcell, [grasp.target, *self.others()], self.params.hypothesis_margin_m
@@ -355,6 +379,45 @@ class ApproachPregrasp(_GraspBehaviour):
                 raise StepFailedError(f"touched above the object: {motion.reason}")
         yield from self.gripper(grasp.opening, GRIP_FORCE_FLOOR, 0.16)
         self.feedback_message = "above the object"
+
+    def close_in(self, grasp: GraspPlan) -> Steps:
+        """From around the object at the grasp height: turn the open fingers to the planned
+        closing direction and centre them on it; whether they got there.
+
+        The turn sweeps the fingers round a circle: only where the whole footprint lies inside
+        it. A touch on the way stops it (and the approach from above takes over).
+        """
+        assert self.robot is not None
+        target = grasp.target
+        width = self.snap.gripper_width
+        q = self.robot.commanded_q
+        rest = yield from self.rest_forces()
+        guard = _touch_guard(rest, self.params.touch_n, self.snap.wrench[:3].copy())
+        goal = wrist_turned(q, grasp.closing_yaw, self.base())
+        if goal is None:
+            return False
+        # The lift and carry go straight up from here in this arm posture, which the probes
+        # chose, not the grasp planner: it must have a way up without a branch jump.
+        top = self.workcell.table_height + self.workcell.max_object_height
+        up = np.array([0.0, 0.0, top + CARRY_ABOVE_M + grasp.hang_below_tcp - grasp.grasp_z])
+        if not straight_line(self.sky_model(), goal, up, step_m=0.01, gripper_width=width).ok:
+            return False
+        if abs(goal[5] - q[5]) > 1e-3:
+            off = float(np.hypot(*(self.tcp()[:2] - np.asarray(target.center_xy))))
+            sx, sy = target.size_xy
+            reach = max(sx, sy) / 2 if target.round else math.hypot(sx, sy) / 2
+            if reach + off + AROUND_ROOM_M > width / 2:
+                return False
+            motion = yield from self.move_joints(goal, TURN_SPEED, guard)
+            if motion.reason:
+                self.log.note(self.snap.time, "touched turning around the object", reason=motion.reason)
+                return False
+        model = self.local_model(exclude=target.name)
+        motion = yield from self.move_line(model, grasp.grasp, 0.04, guard, width, "centre on it")
+        if motion.reason:
+            self.log.note(self.snap.time, "touched centring on the object", reason=motion.reason)
+            return False
+        return True
 
     def touched_a_top(self, model, grasp: GraspPlan, rest: np.ndarray, width: float) -> Steps:
         """A finger met a top while lowering to the pre-grasp: the object stands there, not where
@@ -448,8 +511,9 @@ class DescendToGrasp(_GraspBehaviour):
         target = grasp.target
         model = self.local_model(exclude=target.name)
         if not params.haptic_feedback:
-            line = grasp.grasp
-            yield from self.move_line(model, line, params.descent_speed_m_s, None, grasp.opening, "descent")
+            if np.linalg.norm(self.tcp() - grasp.grasp[:3, 3]) > 0.001:  # else there from its probes
+                speed = params.descent_speed_m_s
+                yield from self.move_line(model, grasp.grasp, speed, None, grasp.opening, "descent")
             self.feedback_message = "at the grasp pose"
             return
         axis = grasp.closing_axis

@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from robots import model as rm
-from robots.kinematics import ik
+from robots.kinematics import ik, tool_y_yaw
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import BoxObstacle, bin_obstacles, hypothesis_obstacle, table_obstacle
@@ -37,6 +37,11 @@ BODY_ABOVE_TCP = rm.FINGER_LENGTH - PAD_HALF_LENGTH
 TIPS_BELOW_TCP = PAD_HALF_LENGTH
 FINGER_THICKNESS = rm.FINGER_SIZE[1] + rm.FINGERTIP_PAD_SIZE[1]
 MAX_OPENING = 2 * rm.MAX_HALF_STROKE
+# The fingers stand around an object (`fingers_around`): this near its centre and its grasp
+# height, the footprint this far inside each open finger.
+AROUND_OFF_M = 0.015
+AROUND_HEIGHT_M = 0.01
+AROUND_ROOM_M = 0.005
 SEARCH_STEP_M = 0.08  # how far the next look for an object not found goes along its uncertain direction
 
 
@@ -322,12 +327,31 @@ def grasp_height(target: ObjectEstimate, params: GraspParams, table_z: float) ->
     return max(z, table_z + TIPS_BELOW_TCP + params.tip_clearance_m)
 
 
-def tool_yaw(q: np.ndarray) -> float:
-    """The closing direction of the tool at q (rad), for a tool pointing down."""
-    from robots.kinematics import tool_pose
+def half_extent_along(target: ObjectEstimate, yaw: float) -> float:
+    """How far the footprint reaches from its centre along the direction `yaw` (m)."""
+    sx, sy = target.size_xy
+    if target.round:
+        return max(sx, sy) / 2
+    a = yaw - target.yaw
+    return abs(sx / 2 * math.cos(a)) + abs(sy / 2 * math.sin(a))
 
-    y = tool_pose(q)[:3, 1]
-    return math.atan2(y[1], y[0])
+
+def fingers_around(
+    tool: np.ndarray, width: float, target: ObjectEstimate, params: GraspParams, table_z: float
+) -> bool:
+    """Whether the open fingers already stand around the target at its grasp height.
+
+    Where the last straddle of a localization leaves the gripper: pointing down, over the
+    centre, pads at the grasp height and the footprint between them with room to spare. A
+    grasp from there needs no approach from above and no descent.
+    """
+    if tool[2, 2] > -0.99:
+        return False
+    off = float(np.hypot(*(tool[:2, 3] - np.asarray(target.center_xy))))
+    if off > AROUND_OFF_M or abs(tool[2, 3] - grasp_height(target, params, table_z)) > AROUND_HEIGHT_M:
+        return False
+    closing = math.atan2(tool[1, 1], tool[0, 1])
+    return half_extent_along(target, closing) + off + AROUND_ROOM_M < width / 2
 
 
 def plan_grasp(
@@ -336,8 +360,12 @@ def plan_grasp(
     workcell: Workcell,
     params: GraspParams,
     model: CollisionModel | None = None,
+    wrist_yaw: float | None = None,
 ) -> GraspPlan:
     """The first reachable, collision-free top-down grasp of the target.
+
+    `wrist_yaw`: the closing direction the tool has now, where it stays to grasp (the fingers
+    around the object already): the closing yaw nearest it, and a round footprint along it.
 
     Raises:
         GraspPlanError: the object is too wide for the gripper, or no candidate is
@@ -351,7 +379,7 @@ def plan_grasp(
     top = table_z + target.height
     pre_z = top + params.pregrasp_clearance_m + TIPS_BELOW_TCP
     reason = "no candidate"
-    home_yaw = _nearest_half_turn(tool_yaw(q_ref), 0.0)
+    home_yaw = _nearest_half_turn(tool_y_yaw(q_ref), 0.0) if wrist_yaw is None else wrist_yaw
     for yaw, width in closing_candidates(target, home_yaw):
         if width + 0.004 > MAX_OPENING:
             reason = f"{width * 100:.1f} cm across is wider than the gripper opens"

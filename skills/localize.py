@@ -46,9 +46,10 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from robots import model as rm
 from robots.frames import link_poses, pad_poses
-from robots.kinematics import fk
+from robots.kinematics import fk, wrist_turned
 from robots.robot import Robot
 from robots.snapshot import MotionState, Snapshot
+from skills.grasp_plan import reference_q
 from skills.guards import GuardSpec, make_guard
 from skills.hypothesis import UNSURE_CONFIDENCE, Hypothesis
 from skills.motion.cartesian import straight_line
@@ -213,19 +214,6 @@ def _decimate(path: np.ndarray, base: np.ndarray, tol_m: float = 0.002) -> np.nd
     return path[kept]
 
 
-def wrist_turn(q5: float, turn: float) -> float:
-    """Wrist 3's goal for a turn of the tool about its axis, within the joint's stops.
-
-    Wrist 3 turns 360 deg each way: where the short way passes a stop, the turn goes round
-    the other way (seed 19 left it past -2 pi, and every straight line from there was a
-    branch jump).
-    """
-    goal = q5 + turn
-    if not rm.LOWER_LIMIT[5] <= goal <= rm.UPPER_LIMIT[5]:
-        goal -= math.copysign(math.tau, goal)
-    return goal
-
-
 def _pad_speed_scale(path: np.ndarray, speed_m_s: float) -> float:
     """The time_path scale that keeps every pad below speed_m_s along a joint path."""
     scales = [speed_scale(a, b, speed_m_s) for a, b in itertools.pairwise(path)]
@@ -252,9 +240,14 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
         rejected_key: str = "/explore/rejected",
         calibration_key: str = "/skin/calibration",
         coverage_key: str | None = None,
+        hand_off: bool = False,
     ) -> None:
         super().__init__(name)
         self.workcell = workcell
+        # True: what comes next takes the arm on from the last straddle (clear_table grasps that
+        # object from there): no rise at the end.
+        self.hand_off = hand_off
+        self._last_one = False
         self.params = params or LocalizeParams()
         self.bb = self.attach_blackboard_client(name)
         self._coverage_key = coverage_key
@@ -328,6 +321,7 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             assert self._robot is not None
             self._hypothesis_start = self._robot.time
             self._sync_obstacles()
+            self._last_one = not names
             found = yield from self._localize(current)
             hypotheses = [h for h in self._hypotheses() if h.name != name]
             if found is None:
@@ -339,7 +333,8 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
             hypotheses.sort(key=lambda h: h.name)
             self.bb.hypotheses = hypotheses
             self._sync_obstacles()
-        yield from self._rise_clear()
+        if not self.hand_off:
+            yield from self._rise_clear()
 
     def _duplicate(self, position: tuple[float, float], margin: float) -> bool:
         """Whether a position lies within the outline of an object localized already."""
@@ -495,7 +490,8 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                     shifts[n_try + 1 : n_try + 2] = [math.copysign(0.01, across)]
                 elif found:
                     break
-        yield from self._rise_clear()  # in one go: whatever comes next starts from above it all
+        if not (self.hand_off and self._last_one):
+            yield from self._rise_clear()  # in one go: whatever comes next starts from above it all
         fit = fit_footprint(touches, tuple(centre), supports)
         return self._refined(h, fit, centre, height, len(touches) + len(supports))
 
@@ -1149,6 +1145,9 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 self._world,
                 self._robot_q(),
                 pose,
+                # The grasp's posture (elbow up): lifting from the last straddle must not meet
+                # the elbow's stretch (seed 11: 28 cm up) when the grasp goes on from there.
+                reference=reference_q((float(xy[0]), float(xy[1]))),
                 time_budget_s=1.0,
                 seed=0,
                 gripper_width=snap.gripper_width,
@@ -1256,32 +1255,13 @@ class LocalizeHypotheses(py_trees.behaviour.Behaviour):
                 if taxel_n is not None and self._result is not None and self._result.touched:
                     return
                 q = self._robot_q()
-            turn = math.atan2(pose[1, 1], pose[0, 1]) - math.atan2(here[1, 1], here[0, 1])
-            turn = math.remainder(turn, math.tau)
-            # Pointing down, wrist 3 turns the tool about the vertical through the TCP; the sign
-            # of that turn against the world's depends on the branch: take the one that lands.
-            for sign in (1.0, -1.0):
-                goal = q.copy()
-                goal[5] = wrist_turn(q[5], sign * turn)
-                tool = fk(goal, rm.TOOL_OFFSET, self._base())
-                if (
-                    abs(
-                        math.remainder(
-                            math.atan2(tool[1, 1], tool[0, 1]) - math.atan2(pose[1, 1], pose[0, 1]), math.tau
-                        )
-                    )
-                    < 1e-3
-                ):
-                    guard = GuardSpec(ALL_PADS, wrench_force_n=15.0)
-                    yield _Move(
-                        "turn",
-                        np.array([q, goal]),
-                        self.params.rise_speed_m_s,
-                        guard,
-                        tool=False,
-                        taxel_n=taxel_n,
-                    )
-                    return
+            yaw = math.atan2(pose[1, 1], pose[0, 1])
+            goal = wrist_turned(q, yaw, self._base(), from_yaw=math.atan2(here[1, 1], here[0, 1]))
+            if goal is not None:
+                guard = GuardSpec(ALL_PADS, wrench_force_n=15.0)
+                path = np.array([q, goal])
+                yield _Move("turn", path, self.params.rise_speed_m_s, guard, tool=False, taxel_n=taxel_n)
+                return
         line = straight_line(
             self._probe_world, self._robot_q(), pose, keep_orientation=False, gripper_width=snap.gripper_width
         )

@@ -17,10 +17,10 @@ import numpy as np
 from py_trees.common import Access
 from pydantic import BaseModel, ConfigDict, Field
 
-from robots.kinematics import ik, tool_pose
+from robots.kinematics import ik, tool_pose, tool_y_yaw
 from skills.grasp import GRIP_FORCE_FLOOR, WRIST_TOUCH_N, Grip, _GraspBehaviour, vertical_load
 from skills.grasp_motion import StepFailedError, Steps
-from skills.grasp_plan import GraspParams, GraspPlan, collision_model, down_pose, reference_q, tool_yaw
+from skills.grasp_plan import GraspParams, GraspPlan, collision_model, down_pose, reference_q
 from skills.grasp_state import finger_forces
 from skills.guards import GuardSpec
 from skills.motion.planner import plan as plan_joints
@@ -128,7 +128,7 @@ class CarryToBin(_PlaceBehaviour):
         slot = bin_slot(self.workcell, index, self.place)
         # The tool keeps its yaw in the world all the way: a held object that turned with the base
         # would spin between the pads, and a spinning contact is one the simulation squeezes hard.
-        closing = tool_yaw(self.robot.commanded_q)
+        closing = tool_y_yaw(self.robot.commanded_q)
         above = down_pose((slot[0], slot[1], z_carry), closing)
         q_ref = reference_q(slot)
         q_ref[5] = self.robot.commanded_q[5] + (q_ref[0] - self.robot.commanded_q[0])

@@ -20,14 +20,18 @@ with the node that failed last (the trial summary counts them by node).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from robots.kinematics import tool_pose
+from robots.robot import Robot
 from skills.calibrate import CalibrateSkin
 from skills.grasp import GraspLog, LetGo, grasp_sequence
-from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate
+from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate, fingers_around
 from skills.localize import LocalizeParams
 from skills.place import PlaceParams, place_sequence
 from skills.relocalize import relocalize_subtree
@@ -180,8 +184,10 @@ class ForEachObject(MaybeDecorator):
         results_key: str,
         order_from: tuple[float, float],
         default_height: float = 0.3,
+        first: Callable[[Robot, ObjectEstimate], bool] | None = None,
     ) -> None:
         super().__init__(name=name, child=child)
+        self.first = first  # whether the arm, as it stands, would take this one first
         self.default_height = default_height
         self.attempts_node = attempts
         self.order_from = order_from
@@ -204,9 +210,16 @@ class ForEachObject(MaybeDecorator):
         ]
         bx, by = self.order_from
         # Nearest the bin first: the carries are short and the arm leaves the far side untouched.
-        self._queue = sorted(estimates, key=lambda e: math.hypot(e.center_xy[0] - bx, e.center_xy[1] - by))
+        # But first the one the open fingers stand around (its localization's last straddle).
+        self._queue = sorted(
+            estimates,
+            key=lambda e: (not self._takes_first(e), math.hypot(e.center_xy[0] - bx, e.center_xy[1] - by)),
+        )
         self.bb.results = []
         self._has_target = self._next()
+
+    def _takes_first(self, estimate: ObjectEstimate) -> bool:
+        return self.first is not None and self._robot is not None and self.first(self._robot, estimate)
 
     def _next(self) -> bool:
         if not self._queue:
@@ -278,7 +291,9 @@ def explore_subtree(
         "phases_key": f"{prefix}phases",
         "workcell_key": f"{NAMESPACE}/workcell",
     }
-    return issue4_explore(scenario, workcell, hypotheses_key, keys, shadows=False, resume=look != "first")
+    return issue4_explore(
+        scenario, workcell, hypotheses_key, keys, shadows=False, resume=look != "first", hand_off=True
+    )
 
 
 def _only(keys: dict[str, str], names: tuple[str, ...]) -> dict[str, str]:
@@ -346,7 +361,16 @@ def clearing(scenario: Scenario, workcell: Workcell, look: str = "first") -> For
         keys["results_key"],
         workcell.bin_position,
         workcell.max_object_height,
+        first=lambda robot, estimate: _fingers_around(robot, estimate, workcell, grasp),
     )
+
+
+def _fingers_around(robot: Robot, estimate: ObjectEstimate, workcell: Workcell, grasp: GraspParams) -> bool:
+    """Whether the open fingers stand around the estimate at its grasp height (`fingers_around`)."""
+    base = np.eye(4)
+    base[2, 3] = workcell.table_height
+    tool = tool_pose(robot.commanded_q, base)
+    return fingers_around(tool, robot.sense().gripper_width, estimate, grasp, workcell.table_height)
 
 
 class ClearedAny(py_trees.behaviour.Behaviour):

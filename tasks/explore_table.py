@@ -120,6 +120,7 @@ def explore_subtree(
     keys: dict | None = None,
     shadows: bool = True,
     resume: bool = False,
+    hand_off: bool = False,
 ) -> py_trees.behaviour.Behaviour:
     """Sweep, cluster and localize: contacts -> localized hypotheses on `hypotheses_key`.
 
@@ -135,7 +136,8 @@ def explore_subtree(
     looks again once the objects found are gone, and nothing shadows the rest any more).
     `resume` True: a look that goes on from an earlier one's coverage map (under
     `coverage_key`) once the objects it found are gone: only passes (of the cane, or its
-    tips) over what that look left unexplored.
+    tips) over what that look left unexplored. `hand_off` True: the localizations leave the
+    open fingers around the last object they pinned down (clear_table grasps it from there).
     """
     k = dict(KEYS if keys is None else keys)
     if hypotheses_key is not None:
@@ -183,6 +185,7 @@ def explore_subtree(
             touches_key=k["touches_key"],
             rejected_key=k["rejected_key"],
             coverage_key=k["coverage_key"],
+            hand_off=hand_off,
         )
         return PhaseClock(
             name.lower(), SimTimeout(f"{name} Budget", behaviour, budget * share), k["phases_key"]

@@ -8,9 +8,11 @@ from __future__ import annotations
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import py_trees
 from py_trees.common import Status
 
+from skills.hypothesis import Hypothesis
 from tasks.episode import Episode, start_episode
 from worlds.scenario import Scenario, load_scenario
 
@@ -94,3 +96,16 @@ class Put(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         self.bb.value = self.value
         return Status.SUCCESS
+
+
+def as_a_sweep_leaves_it(obj) -> tuple[np.ndarray, Hypothesis]:
+    """The object's true centre, and a hypothesis where a sweep would have left it.
+
+    Set up from the truth (tests may): 4 cm off along the arm (pads are long) and 1.5 cm
+    across, with that doubt, as an unknown shape.
+    """
+    centre = np.array(obj.initial_position[:2])
+    radial = centre / np.linalg.norm(centre)
+    guess = centre + 0.04 * radial + 0.015 * np.array([-radial[1], radial[0]])
+    h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 2, (0.1, 0.03), tuple(radial))
+    return centre, h

@@ -369,9 +369,13 @@ def plan_to_pose(
     start: Sequence[float],
     pose: np.ndarray,
     tool_offset: float = TOOL_OFFSET,
+    reference: Sequence[float] | None = None,
     **kwargs: object,
 ) -> PlanResult:
     """Plan to a tool pose: IK branches nearest the start first, the first that plans wins.
+
+    `reference`: a posture whose nearest branches come first instead (the arm should arrive in
+    that posture's branch: what comes after the move needs it).
 
     Reasons: "goal unreachable: no IK solution within the joint limits", or "goal in
     collision: every IK branch (k) collides, e.g. <pair>", or the planner's reason for
@@ -381,7 +385,8 @@ def plan_to_pose(
     checks0 = model.checks
     start_q = _as_q("start", start)
     width = float(kwargs.get("gripper_width", MAX_GRIPPER_WIDTH))  # type: ignore[arg-type]
-    branches = ik(pose, start_q, tool_offset, model.base_pose)
+    near = start_q if reference is None else _as_q("reference", reference)
+    branches = ik(pose, near, tool_offset, model.base_pose)
     if len(branches) == 0:
         return PlanResult(
             False,

@@ -24,10 +24,12 @@ from skills.grasp_plan import (
     ObjectEstimate,
     closing_candidates,
     collision_model,
+    fingers_around,
     grasp_height,
     plan_grasp,
 )
 from skills.grasp_state import GraspState, StateRule, classify, contact_centroid
+from skills.motion.poses import down_pose
 from skills.verify import VerifyGrasp
 from tasks.episode import start_episode, workcell
 from tasks.registry import task_names
@@ -413,3 +415,22 @@ def test_a_retry_after_a_carry_that_lifted_and_failed_sets_the_object_down(tmp_p
     assert any(e["event"] == "set down what the last grip held" for e in out.events)
     assert not out.verdict["objects"][0]["toppled"]
     assert out.lifted_m > 0.025
+
+
+def test_the_fingers_stand_around_an_object_only_over_it_at_its_grasp_height_with_room() -> None:
+    """Where a localization's last straddle leaves the open fingers, the grasp needs no approach."""
+    params = GraspParams()
+    box = ObjectEstimate("box", (0.7, 0.1), (0.10, 0.05), 0.0, 0.18)
+    z = grasp_height(box, params, 0.0)
+
+    def around(xy=(0.7, 0.1), dz=0.0, closing_deg=90.0, width=0.15, target=box) -> bool:
+        tool = down_pose((xy[0], xy[1], z + dz), math.radians(closing_deg))
+        return fingers_around(tool, width, target, params, 0.0)
+
+    assert around()  # closing across the 5 cm side: 2.5 cm each way, well inside 7.5 cm
+    assert around(closing_deg=0.0)  # along the 10 cm side: 5 cm each way, still inside
+    assert not around(closing_deg=0.0, width=0.11)  # 5 cm + the room is more than 5.5 cm
+    assert not around(xy=(0.72, 0.1))  # 2 cm off its centre
+    assert not around(dz=0.03)  # above the grasp height
+    tilted = down_pose((0.7, 0.1, z), 0.0) @ np.diag([1.0, -1.0, -1.0, 1.0])  # pointing up
+    assert not fingers_around(tilted, 0.15, box, params, 0.0)

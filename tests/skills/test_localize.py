@@ -14,10 +14,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import approx_fprime
 
+from robots.kinematics import wrist_turn
 from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
-from skills.hypothesis import Hypothesis
-from skills.localize import LocalizeHypotheses, _known_world, wrist_turn
+from skills.localize import LocalizeHypotheses, _known_world
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import standing_room
 from skills.motion.planner import plan
@@ -33,23 +33,10 @@ from skills.probe import (
 from skills.probe_guards import with_taxels
 from skills.workcell import Workcell
 from tasks.episode import Episode, workcell
-from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
+from tests.explore_setup import Put, as_a_sweep_leaves_it, run_until_done, scenario, started, with_tree
 from worlds.scene import PlacedObject
 
 BOX = "{name: box, shape: box, size: [0.07, 0.05, 0.16], yaw_deg: 30, mass: 0.3, friction: 0.9}"
-
-
-def _as_a_sweep_leaves_it(obj) -> tuple[np.ndarray, Hypothesis]:
-    """The object's true centre, and a hypothesis where a sweep would have left it.
-
-    Set up from the truth (tests may): 4 cm off along the arm (pads are long) and 1.5 cm
-    across, with that doubt, as an unknown shape.
-    """
-    centre = np.array(obj.initial_position[:2])
-    radial = centre / np.linalg.norm(centre)
-    guess = centre + 0.04 * radial + 0.015 * np.array([-radial[1], radial[0]])
-    h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 2, (0.1, 0.03), tuple(radial))
-    return centre, h
 
 
 KEY = "/explore/hypotheses"
@@ -63,7 +50,7 @@ def _probing(tmp_path, spec: str) -> Iterator[tuple[Episode, PlacedObject, np.nd
     episode = started(scn)
     try:
         obj = episode.judge.world.objects[0]
-        centre, h = _as_a_sweep_leaves_it(obj)
+        centre, h = as_a_sweep_leaves_it(obj)
         localize = LocalizeHypotheses("Localize", workcell(scn))
         root = py_trees.composites.Sequence(
             "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]

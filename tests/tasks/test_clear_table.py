@@ -183,3 +183,34 @@ def test_a_last_look_follows_only_a_final_look_that_cleared_something() -> None:
         check = ClearedAny("Cleared Any?", FINAL_KEYS["results_key"])
         check.tick_once()
         assert check.status == status
+
+
+def test_the_grasp_goes_on_from_where_the_probes_left_the_fingers(tmp_path: Path) -> None:
+    """Localized with the hand-off, the box is grasped from its last straddle (turned there to its
+    closing direction, not approached from above again), then binned, standing until lifted."""
+    from skills.calibrate import CalibrateSkin
+    from skills.localize import LocalizeHypotheses
+    from tasks.clear_table import KEYS, clearing
+    from tests.explore_setup import Put, as_a_sweep_leaves_it, run_until_done, scenario, started, with_tree
+
+    box = "{name: box, shape: box, size: [0.07, 0.05, 0.16], yaw_deg: 30, mass: 0.3, friction: 0.9}"
+    scn = scenario(tmp_path, [box], task="clear_table", region=(0.69, 0.71, -0.01, 0.01), budget=200)
+    episode = started(scn)
+    try:
+        _, h = as_a_sweep_leaves_it(episode.judge.world.objects[0])
+        cell = workcell(scn)
+        localize = LocalizeHypotheses("Localize", cell, hypotheses_key=KEYS["hypotheses_key"], hand_off=True)
+        root = py_trees.composites.Sequence(
+            "Probe And Pick",
+            memory=True,
+            children=[CalibrateSkin(), Put(KEYS["hypotheses_key"], [h]), localize, clearing(scn, cell)],
+        )
+        with_tree(episode, root)
+        assert run_until_done(episode, 200) == Status.SUCCESS
+        events = [e["event"] for e in py_trees.blackboard.Blackboard.storage[KEYS["log_key"]].events]
+        assert "grasp from around the object (its probes left the fingers there)" in events
+        (report,) = episode.judge.evaluate()["objects"]
+        assert report["in_bin"] and not report["toppled"], report
+    finally:
+        episode.client.disconnect()
+        py_trees.blackboard.Blackboard.clear()

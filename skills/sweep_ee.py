@@ -51,7 +51,7 @@ from robots.robot import Guard, Robot, Trajectory
 from robots.snapshot import MotionState, Snapshot
 from skills.contact import Contact
 from skills.coverage import CoverageMap
-from skills.localize import _decimate, _tool_speed_scale
+from skills.localize.steps import _decimate, _tool_speed_scale
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import table_obstacle

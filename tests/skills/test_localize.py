@@ -17,7 +17,8 @@ from scipy.optimize import approx_fprime
 from robots.kinematics import wrist_turn
 from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
-from skills.localize import LocalizeHypotheses, _known_world
+from skills.localize import LocalizeHypotheses
+from skills.localize.behaviour import _known_world
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import standing_room
 from skills.motion.planner import plan

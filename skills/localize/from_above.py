@@ -1,0 +1,167 @@
+"""Localization from above, where the arm cannot come low along any line: the gripper's soft
+bottom pressed onto the top, the wrench telling where on the bottom it pressed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+
+from skills.guards import GuardSpec
+from skills.hypothesis import Hypothesis
+from skills.localize.outline import (
+    _inside,
+)
+from skills.localize.steps import (
+    ALL_PADS,
+    BODY_ABOVE_TCP,
+    HOLD_S,
+    PRESS_M,
+    PRESS_N,
+    PRESS_SPEED_M_S,
+    TIP_BELOW_TCP,
+    _Grip,
+    _Hold,
+    _Step,
+)
+from skills.top_press import FINGER_END_BELOW_SENSOR, pressed_point
+
+
+class FromAbove:
+    """The from-above probes of `LocalizeHypotheses` (it provides the motion steps they yield)."""
+
+    def _from_above(self, h: Hypothesis) -> Iterator[_Step]:
+        """Localize h with the gripper alone, for an object the low arm cannot reach along any line.
+
+        The gripper comes down slowly with its fingers wide open and closing across the line
+        the centre is least sure of, at points along that line (the middle first, then out
+        to the doubt), until pad 10 on the body's bottom lands on the top between the
+        fingers: a soft landing straight down, felt at once by the wrist, that cannot tip,
+        push or break anything (closed fingertips are rigid: they broke a glass at 290 N).
+        The body's bottom is 10 cm long along the line, so landings 5 cm apart leave no gap;
+        then the taxel straddles as for any other. Returns the refined hypothesis, None if
+        no landing met a top, h if no point could be tried.
+        """
+        p = self.params
+        self._sync_obstacles(exclude=h.name)  # the moves come down onto it
+        axis = np.array(h.axis, dtype=float)
+        axis /= max(float(np.linalg.norm(axis)), 1e-9)
+        line_yaw = float(math.atan2(axis[1], axis[0]))
+        yaw = line_yaw + math.pi / 2  # the fingers close across the doubtful line
+        guess = np.array(h.position, dtype=float)
+        reach = max(h.uncertainty[0], p.landing_step_m)
+        offsets = [0.0]
+        for k in range(1, int(reach / p.landing_step_m + 0.5) + 1):
+            offsets += [k * p.landing_step_m, -k * p.landing_step_m]
+        hit, top, tried = None, None, 0
+        for along in offsets:
+            if self._over_budget():
+                break
+            point = guess + along * axis
+            if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
+                continue  # that is another object's top
+            tried += 1
+            landed = yield from self._body_top(point, yaw, h)
+            # Pressed near the bottom's edge: the top reaches out beyond it; land again over
+            # where it pressed, until the top presses near the middle (its centre). A finger
+            # stopped on something: a top stands under that finger; the bottom lands there
+            # (unless the bottom has felt a top already: a finger then met its rim).
+            for _ in range(2):
+                if landed is None or np.linalg.norm(landed[1] - point) < 0.02 or self._over_budget():
+                    break
+                point = landed[1]
+                again = yield from self._body_top(point, yaw, h)
+                if again is not None and (again[0] is not None or landed[0] is None):
+                    landed = again
+                elif landed[0] is None:
+                    landed = None
+            if landed is not None and landed[0] is not None:
+                top, hit = landed
+                break
+        if hit is None:
+            yield from self._rise_clear()
+            return None if tried else h
+        return (yield from self._fingers(h, hit, [], top, line_yaw))
+
+    def _body_top(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Step]:
+        """The open gripper lowered at point until pad 10's bottom meets a top: (top z, its centre).
+
+        Quickly until the fingertips are at the highest top there can be, at the fingers'
+        descending speed until pad 10 is, then slowly to the lowest; the wrist's wrench (pad 10
+        hangs on the gripper, beyond the sensor) stops it at the first touch, and the taxels at
+        a finger's (a finger on a top is no top under the bottom: the top's height would be a
+        finger too high, and the fingers would come down onto it again). Pressed a little
+        firmer and held still, the wrench says where under the flat bottom the top pressed
+        (`skills.top_press`): its centre, to a few mm, so the fingers then come down clear of
+        its rim. None: no top there; (None, the finger's xy): a finger's end stopped on
+        something below the tallest top, where the bottom may land instead. No guard stops a
+        rigid finger end gently (the arm's stiffness: 365, 118 and 65 N on a can's top at 3, 1
+        and 0.5 cm/s, in the first physics step), so the next landing puts the soft bottom there.
+        """
+        p = self.params
+        z0 = self.workcell.table_height
+        yield _Grip("open", p.open_width_m)
+        if not (yield from self._move_above(point, yaw)):
+            return None
+        highest = z0 + self.workcell.max_object_height + 0.01
+        least = h.min_height if h.min_height is not None else 0.0
+        lowest = z0 + max(least, p.min_top_m) - 0.01
+        guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
+        assert self._robot is not None
+        result = None
+        for z, speed, what, taxels in self._top_stages(highest, lowest - BODY_ABOVE_TCP):
+            if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
+                continue
+            yield from self._line_to(np.array([*point, z]), speed, what, guard, taxel_n=taxels)
+            result = self._result
+            assert result is not None
+            if result.touched:
+                break
+        if result is None:
+            return None
+        # Above the tallest object expected (a blip, or a start), or a finger: no top here.
+        high = what != "top"
+        landed = None
+        felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
+        if result.touched and result.reason.startswith("taxels") and what in ("descend", "top"):
+            tcp = self._tcp(result.snap)
+            side = -1.0 if result.reason.startswith("taxels right") else 1.0  # the left finger is +y
+            finger = tcp[:2, 3] + side * tcp[:2, 1] * result.snap.gripper_width / 2
+            landed = (None, finger)
+        if result.touched and felt and not high:
+            z_tcp = float(self._tcp(result.snap)[2, 3])
+            wrench, bottom = yield from self._firm_wrench()
+            tcp = self._tcp(self._robot.sense())
+            if bottom:
+                top, at = z_tcp + BODY_ABOVE_TCP, pressed_point(wrench, tcp)
+            else:  # a finger's rigid end met a top (the wrench, with pad 10 untouched): under it
+                top = z_tcp - TIP_BELOW_TCP
+                at = pressed_point(wrench, tcp, FINGER_END_BELOW_SENSOR)
+            landed = (top, point if at is None else at)
+            # Off the top first: a guard started while pressing lets the rise go.
+            up = tcp[:3, 3] + np.array([0.0, 0.0, 0.02 + PRESS_M])
+            yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)
+        self.feedback_message = f"top: {result.reason or 'nothing'}"
+        return landed
+
+    def _firm_wrench(self) -> Iterator[_Step]:
+        """Pad 10 pressed a few mm further onto the top it met, then the wrench held still.
+
+        Returns (the mean wrench, whether pad 10 is pressed: else a finger met the top, and a
+        rigid finger is pressed no further)."""
+        assert self._robot is not None
+        snap = self._robot.sense()
+        if -float(snap.wrench[2]) < PRESS_N:
+            # Pad 10 already touches: only the other pads, the wrench and the fingers guard it.
+            press = GuardSpec(tuple(x for x in ALL_PADS if x != 10), wrench_force_n=PRESS_N)
+            down = self._tcp(snap)[:3, 3] - np.array([0.0, 0.0, PRESS_M])
+            yield from self._line_to(
+                down, PRESS_SPEED_M_S, "press", press, check=False, taxel_n=2 * self.params.taxel_force_n
+            )
+        yield _Hold("hold", HOLD_S)
+        snap = self._robot.sense()
+        calibration = self.bb.get("calibration") if self.bb.exists("calibration") else None
+        bottom = calibration is None or 10 in set(int(x) for x in calibration.touched(snap.pad_pressure))
+        return (np.mean(self._held, axis=0) if self._held else snap.wrench), bottom

@@ -1,0 +1,44 @@
+"""The localization's settings: speeds, forces and the size class (scenario: `skills: {localize: ...}`)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class LocalizeParams(BaseModel):
+    """Probing settings (scenario: `skills: {localize: {...}}`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    open_width_m: float = Field(0.15, gt=0.0, le=0.16)
+    directions: int = Field(3, ge=1, le=8)  # closing-axis directions: along, across, then diagonals
+    max_half_width: float = Field(0.06, gt=0.0)  # the size class
+    min_half_width: float = Field(0.02, gt=0.0)
+    # Planned moves above everything expected, at the pads' fastest point (a path's slowest piece
+    # sets it: cane tip to gripper down turns the wrist, once 8.5 s at 0.5 m/s).
+    approach_speed_m_s: float = Field(1.0, gt=0.0)
+    pad_speed_m_s: float = Field(0.07, gt=0.0)  # a soft pad towards an object (the sweep's speed)
+    lower_speed_m_s: float = Field(0.15, gt=0.0)  # landing the cane tip beside an object
+    free_lower_speed_m_s: float = Field(0.35, gt=0.0)  # ... where the sweeps found the ground free
+    top_speed_m_s: float = Field(0.04, gt=0.0)  # a soft pad onto a top: gentle enough for a glass
+    descend_speed_m_s: float = Field(0.12, gt=0.0)  # fingertips down beside a known object
+    probe_speed_m_s: float = Field(0.04, gt=0.0)  # a finger pad towards a side (slower tips light ones)
+    approach_probe_speed_m_s: float = Field(0.08, gt=0.0)  # up to 2 cm short of where a side may be
+    return_speed_m_s: float = Field(0.2, gt=0.0)
+    rise_speed_m_s: float = Field(0.3, gt=0.0)  # away from what was touched
+    taxel_force_n: float = Field(0.22, gt=0.0)  # on the strongest 3 x 3 block of taxels
+    wrench_force_n: float = Field(5.0, gt=0.0)
+    probe_below_top_m: float = Field(0.045, gt=0.0)  # fingertip pads this far below the top
+    table_clearance_m: float = Field(0.006, gt=0.0)  # lowest fingertip above the table
+    tip_wrist_z: float = Field(0.085, gt=0.05)  # the cane tip's wrist height (m)
+    hypothesis_margin_m: float = Field(0.02, ge=0.0)  # others are grown by this for planning
+    budget_s: float = Field(80.0, gt=0.0)  # sim time per hypothesis
+    crowding_tolerance_m: float = Field(0.005, ge=0.0)  # into the 1 cm margin kept around others
+    max_crowding_m: float = Field(0.05, ge=0.0)  # into a hypothesis not localized yet (its extent is a guess)
+    # The gripper's soft bottom onto a top: fragile seed 24's glass felt 6 N at 3 cm/s, broke (16 N) at 5.
+    tip_top_speed_m_s: float = Field(0.03, gt=0.0)
+    landing_step_m: float = Field(0.05, gt=0.0)  # apart along the doubtful line, looking for a top
+    min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
+    duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
+    side_probe_doubt_m: float = Field(0.012, ge=0.0)  # pads feel the sides when the centre is less sure
+    top_by_gripper: bool = True  # the gripper's bottom finds the top (else pad 8 from the cane tip)

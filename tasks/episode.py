@@ -196,19 +196,13 @@ def run_episode(
         while status in (Status.RUNNING, Status.INVALID):
             if episode.robot.time >= budget:
                 episode.tree.interrupt()
+                # What the tree did until then still counts: the objects it cleared, what it found.
+                record.update(_evaluated(episode, Status.FAILURE))
                 raise _BudgetSpentError(budget)
             status = episode.tick()
             if gui:
                 time.sleep(episode.robot.control_dt)
-        results = _blackboard_results(episode.task.namespace)
-        verdict = episode.judge.evaluate()
-        verdict["contacts"] = episode.judge.label_contacts(felt_contacts(results))
-        believed = [h.as_dict() for h in results.get("hypotheses") or [] if hasattr(h, "as_dict")]
-        verdict["hypotheses"] = episode.judge.match_hypotheses(believed)
-        outcome, reason, extra = episode.task.evaluate(verdict, results, status)
-        if outcome != "success" and not reason:
-            reason = episode.observer.reason() or "tree failed"
-        record.update(outcome=outcome, reason=reason, **extra)
+        record.update(_evaluated(episode, status))
     except _BudgetSpentError as exc:
         record.update(outcome="failure", reason=f"budget: {exc}")
     except (PhysicsError, PlacementError) as exc:
@@ -235,6 +229,19 @@ def run_episode(
         record["wall_time_s"] = round(time.perf_counter() - wall_start, 3)
         py_trees.blackboard.Blackboard.clear()
     return record
+
+
+def _evaluated(episode: Episode, status: Status) -> dict[str, Any]:
+    """The task's verdict on the episode as it stands: outcome, reason and its report."""
+    results = _blackboard_results(episode.task.namespace)
+    verdict = episode.judge.evaluate()
+    verdict["contacts"] = episode.judge.label_contacts(felt_contacts(results))
+    believed = [h.as_dict() for h in results.get("hypotheses") or [] if hasattr(h, "as_dict")]
+    verdict["hypotheses"] = episode.judge.match_hypotheses(believed)
+    outcome, reason, extra = episode.task.evaluate(verdict, results, status)
+    if outcome != "success" and not reason:
+        reason = episode.observer.reason() or "tree failed"
+    return {"outcome": outcome, "reason": reason, **extra}
 
 
 class _BudgetSpentError(Exception):

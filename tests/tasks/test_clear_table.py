@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import py_trees
+import pytest
 from py_trees.common import Status
 
 from tasks.clear_table import Attempts, ForEachObject
@@ -37,6 +38,19 @@ def test_one_can_is_found_grasped_and_binned(tmp_path: Path) -> None:
     cleared = [r for r in record["object_results"] if r["cleared"]]
     assert len(cleared) == 1 and cleared[0]["attempts"] >= 1
     assert record["failures"] == []
+
+
+def test_a_budget_spent_keeps_the_report_of_what_the_tree_did_until_then(tmp_path: Path) -> None:
+    """The budget running out mid-task ends the episode as a failure that says so, and its
+    record still has the task's report: the phases run, the contacts felt, the per-object
+    results so far (the trial summary counts them)."""
+    path = tmp_path / "one_can.yaml"
+    path.write_text(ONE_CAN.replace("robot_time_s: 300", "robot_time_s: 60"))
+    record = run_episode(load_scenario(path, tasks=task_names()), variant="haptic")
+    assert record["outcome"] == "failure" and record["reason"].startswith("budget"), record["reason"]
+    assert record["robot_time_s"] == pytest.approx(60.0, abs=0.05)
+    assert "sweep" in record["phases_s"] and record["contacts"]
+    assert record["object_results"] == [] and not record["objects"][0]["in_bin"]
 
 
 def test_the_tree_reads_like_the_task() -> None:
@@ -186,15 +200,15 @@ def test_a_last_look_follows_only_a_final_look_that_cleared_something() -> None:
 
 
 def test_the_grasp_goes_on_from_where_the_probes_left_the_fingers(tmp_path: Path) -> None:
-    """Localized with the hand-off, the box is grasped from its last straddle (turned there to its
-    closing direction, not approached from above again), then binned, standing until lifted."""
+    """Localized with the hand-off, the can is grasped from its last straddle (closing along the
+    fingers' last direction, not approached from above again), then binned, standing until lifted."""
     from skills.calibrate import CalibrateSkin
     from skills.localize import LocalizeHypotheses
     from tasks.clear_table import KEYS, clearing
     from tests.explore_setup import Put, as_a_sweep_leaves_it, run_until_done, scenario, started, with_tree
 
-    box = "{name: box, shape: box, size: [0.07, 0.05, 0.16], yaw_deg: 30, mass: 0.3, friction: 0.9}"
-    scn = scenario(tmp_path, [box], task="clear_table", region=(0.69, 0.71, -0.01, 0.01), budget=200)
+    can = "{name: can, shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}"
+    scn = scenario(tmp_path, [can], task="clear_table", region=(0.69, 0.71, -0.01, 0.01), budget=200)
     episode = started(scn)
     try:
         _, h = as_a_sweep_leaves_it(episode.judge.world.objects[0])

@@ -41,11 +41,10 @@ import py_trees
 from py_trees.common import Access, Status
 
 from robots import model as rm
-from robots.kinematics import ik, tool_pose, tool_y_yaw, wrist_turned
+from robots.kinematics import ik, tool_pose, tool_y_yaw
 from robots.snapshot import Snapshot
 from skills.grasp_motion import RobotProcedure, StepFailedError, Steps, timed_line
 from skills.grasp_plan import (
-    AROUND_ROOM_M,
     FINGER_THICKNESS,
     MAX_OPENING,
     PAD_HALF_LENGTH,
@@ -93,7 +92,7 @@ REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it 
 CARRY_GRIP_PER_WEIGHT = 2.0  # the weaker finger's force floor for the carry, per newton of weight
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
 CARRY_ABOVE_M = 0.1  # the carry lifts what it holds at most this far above the tallest expected
-TURN_SPEED = 0.3  # joint speed scale of a wrist turn with the open fingers around an object
+TURN_TOLERANCE_RAD = math.radians(3.0)  # around an object, grasp without turning if this near
 PAD_GUARD = GuardSpec()  # every AIRSKIN pad: free-space moves stop on any touch
 
 
@@ -381,37 +380,29 @@ class ApproachPregrasp(_GraspBehaviour):
         self.feedback_message = "above the object"
 
     def close_in(self, grasp: GraspPlan) -> Steps:
-        """From around the object at the grasp height: turn the open fingers to the planned
-        closing direction and centre them on it; whether they got there.
+        """From around the object at the grasp height, closing along the planned direction
+        already: centre the open fingers on it; whether they got there.
 
-        The turn sweeps the fingers round a circle: only where the whole footprint lies inside
-        it. A touch on the way stops it (and the approach from above takes over).
+        No turn: it would sweep the fingers' unfelt outer faces round a circle that may hold
+        more than the estimate says (seed 19's hypothesis, felt beside a cylinder, stood 10 cm
+        off it, and a turn knocked the cylinder over). A touch on the way stops the centring;
+        either way the approach from above takes over.
         """
         assert self.robot is not None
         target = grasp.target
         width = self.snap.gripper_width
         q = self.robot.commanded_q
-        rest = yield from self.rest_forces()
-        guard = _touch_guard(rest, self.params.touch_n, self.snap.wrench[:3].copy())
-        goal = wrist_turned(q, grasp.closing_yaw, self.base())
-        if goal is None:
+        turn = math.remainder(grasp.closing_yaw - tool_y_yaw(q, self.base()), math.pi)
+        if abs(turn) > TURN_TOLERANCE_RAD:
             return False
         # The lift and carry go straight up from here in this arm posture, which the probes
         # chose, not the grasp planner: it must have a way up without a branch jump.
         top = self.workcell.table_height + self.workcell.max_object_height
         up = np.array([0.0, 0.0, top + CARRY_ABOVE_M + grasp.hang_below_tcp - grasp.grasp_z])
-        if not straight_line(self.sky_model(), goal, up, step_m=0.01, gripper_width=width).ok:
+        if not straight_line(self.sky_model(), q, up, step_m=0.01, gripper_width=width).ok:
             return False
-        if abs(goal[5] - q[5]) > 1e-3:
-            off = float(np.hypot(*(self.tcp()[:2] - np.asarray(target.center_xy))))
-            sx, sy = target.size_xy
-            reach = max(sx, sy) / 2 if target.round else math.hypot(sx, sy) / 2
-            if reach + off + AROUND_ROOM_M > width / 2:
-                return False
-            motion = yield from self.move_joints(goal, TURN_SPEED, guard)
-            if motion.reason:
-                self.log.note(self.snap.time, "touched turning around the object", reason=motion.reason)
-                return False
+        rest = yield from self.rest_forces()
+        guard = _touch_guard(rest, self.params.touch_n, self.snap.wrench[:3].copy())
         model = self.local_model(exclude=target.name)
         motion = yield from self.move_line(model, grasp.grasp, 0.04, guard, width, "centre on it")
         if motion.reason:

@@ -42,6 +42,7 @@ MAX_OPENING = 2 * rm.MAX_HALF_STROKE
 AROUND_OFF_M = 0.015
 AROUND_HEIGHT_M = 0.01
 AROUND_ROOM_M = 0.005
+STAY_MARGIN_M = 0.015  # a box grasped across its wider side without turning: this much room per side
 SEARCH_STEP_M = 0.08  # how far the next look for an object not found goes along its uncertain direction
 
 
@@ -296,20 +297,28 @@ def collision_model(
     return CollisionModel(known_obstacles(workcell, hypotheses, margin, exclude), base_z=z)
 
 
-def closing_candidates(target: ObjectEstimate, wrist_yaw: float) -> list[tuple[float, float]]:
+def closing_candidates(
+    target: ObjectEstimate, wrist_yaw: float, stay: bool = False
+) -> list[tuple[float, float]]:
     """(closing yaw, width across) to try, best first.
 
     A box closes across its narrower side first; a round footprint in any direction,
-    starting from the one the wrist already has (least turning of joint 6).
+    starting from the one the wrist already has (least turning of joint 6). `stay`: the
+    fingers stand around the object already, probed from several sides: the direction they
+    have first (a box's side nearest it, if the gripper opens wide enough across it).
     """
     sx, sy = target.size_xy
     if target.round:
         width = max(sx, sy)
-        first = wrist_yaw if target.uncertain_yaw is None else target.uncertain_yaw
+        first = wrist_yaw if target.uncertain_yaw is None or stay else target.uncertain_yaw
         yaws = [first + k * math.pi / 6 * s for k in range(4) for s in ((1,) if k == 0 else (1, -1))]
         return [(y, width) for y in yaws]
     options = [(target.yaw, sx), (target.yaw + math.pi / 2, sy)]
     options.sort(key=lambda o: o[1])
+    if stay:
+        fits = [o for o in options if o[1] + 2 * STAY_MARGIN_M <= MAX_OPENING]
+        fits.sort(key=lambda o: abs(math.remainder(o[0] - wrist_yaw, math.pi)))
+        options = fits + [o for o in options if o not in fits]
     return options
 
 
@@ -380,7 +389,7 @@ def plan_grasp(
     pre_z = top + params.pregrasp_clearance_m + TIPS_BELOW_TCP
     reason = "no candidate"
     home_yaw = _nearest_half_turn(tool_y_yaw(q_ref), 0.0) if wrist_yaw is None else wrist_yaw
-    for yaw, width in closing_candidates(target, home_yaw):
+    for yaw, width in closing_candidates(target, home_yaw, stay=wrist_yaw is not None):
         if width + 0.004 > MAX_OPENING:
             reason = f"{width * 100:.1f} cm across is wider than the gripper opens"
             continue

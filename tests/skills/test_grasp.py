@@ -434,3 +434,16 @@ def test_the_fingers_stand_around_an_object_only_over_it_at_its_grasp_height_wit
     assert not around(dz=0.03)  # above the grasp height
     tilted = down_pose((0.7, 0.1, z), 0.0) @ np.diag([1.0, -1.0, -1.0, 1.0])  # pointing up
     assert not fingers_around(tilted, 0.15, box, params, 0.0)
+
+
+def test_fingers_around_an_object_keep_their_closing_direction_where_it_grasps() -> None:
+    """A round footprint closes along the fingers' own direction, even with a direction of
+    doubt; a box across the side nearest it if the gripper opens wide enough there."""
+    can = ObjectEstimate("can", (0.7, 0.0), (0.07, 0.07), 0.0, 0.2, True, uncertain_yaw=1.0)
+    assert closing_candidates(can, 0.3)[0][0] == pytest.approx(1.0)
+    assert closing_candidates(can, 0.3, stay=True)[0][0] == pytest.approx(0.3)
+    box = ObjectEstimate("box", (0.7, 0.0), (0.10, 0.05), 0.0, 0.2)
+    assert closing_candidates(box, 0.0)[0] == (pytest.approx(math.pi / 2), 0.05)
+    assert closing_candidates(box, 0.02, stay=True)[0] == (0.0, 0.10)
+    wide = ObjectEstimate("wide", (0.7, 0.0), (0.14, 0.05), 0.0, 0.2)  # no room across 14 cm
+    assert closing_candidates(wide, 0.02, stay=True)[0][1] == 0.05

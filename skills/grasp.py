@@ -91,7 +91,7 @@ HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was n
 REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
 CARRY_GRIP_PER_WEIGHT = 2.0  # the weaker finger's force floor for the carry, per newton of weight
 WRIST_TOUCH_N = 6.0  # a wrist force change this large is a touch (the F/T noise is 1 N per sample)
-CARRY_ABOVE_M = 0.1  # the carry lifts what it holds at most this far above the tallest expected
+SAME_POSTURE_RAD = 0.1  # joints this near the planned grasp's (wrist 3 aside): the same posture
 TURN_TOLERANCE_RAD = math.radians(3.0)  # around an object, grasp without turning if this near
 PAD_GUARD = GuardSpec()  # every AIRSKIN pad: free-space moves stop on any touch
 
@@ -395,11 +395,10 @@ class ApproachPregrasp(_GraspBehaviour):
         turn = math.remainder(grasp.closing_yaw - tool_y_yaw(q, self.base()), math.pi)
         if abs(turn) > TURN_TOLERANCE_RAD:
             return False
-        # The lift and carry go straight up from here in this arm posture, which the probes
-        # chose, not the grasp planner: it must have a way up without a branch jump.
-        top = self.workcell.table_height + self.workcell.max_object_height
-        up = np.array([0.0, 0.0, top + CARRY_ABOVE_M + grasp.hang_below_tcp - grasp.grasp_z])
-        if not straight_line(self.sky_model(), q, up, step_m=0.01, gripper_width=width).ok:
+        # The lift and the carry go on from this posture, which the probes chose: only the
+        # grasp planner's own (its descent's last), else they meet what it avoids (seed 11's
+        # lift ran into the elbow's stretch 28 cm up; a one-can carry swung the can over).
+        if float(np.max(np.abs(q[:5] - grasp.descent[-1][:5]))) > SAME_POSTURE_RAD:
             return False
         rest = yield from self.rest_forces()
         guard = _touch_guard(rest, self.params.touch_n, self.snap.wrench[:3].copy())

@@ -255,9 +255,10 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
                 self._world,
                 self._robot_q(),
                 pose,
-                # The grasp's posture (elbow up): lifting from the last straddle must not meet
-                # the elbow's stretch (seed 11: 28 cm up) when the grasp goes on from there.
-                reference=reference_q((float(xy[0]), float(xy[1]))),
+                # Handing off to a grasp: the straddles in the grasp planner's posture (elbow up),
+                # the one its lift and carry go on from (from the cane tip's nearest, seed 11's
+                # lift met the elbow's stretch 28 cm up, and a carry swung a can over).
+                reference=reference_q((float(xy[0]), float(xy[1]))) if self.hand_off else None,
                 time_budget_s=1.0,
                 seed=0,
                 gripper_width=snap.gripper_width,

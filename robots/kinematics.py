@@ -139,18 +139,17 @@ def tool_y_yaw(q: ArrayLike, base: np.ndarray | None = None) -> float:
 
 
 def wrist_turned(
-    q: ArrayLike, yaw: float, base: np.ndarray | None = None, from_yaw: float | None = None
+    q: ArrayLike, yaw: float, from_yaw: float, base: np.ndarray | None = None
 ) -> np.ndarray | None:
-    """The joints with only wrist 3 turned so that a tool pointing down closes along `yaw`.
+    """The joints with only wrist 3 turned so that a tool pointing down closes along `yaw`
+    instead of `from_yaw` (where it closes now, as sensed).
 
     Pointing down, wrist 3 turns the tool about the vertical through the TCP; the sign of
     that turn against the world's depends on the IK branch: the one that lands is taken.
-    `from_yaw`: the closing direction to turn from (default: the tool's at q, as commanded).
     None if neither sign lands (the tool does not point down).
     """
     q = np.asarray(q, dtype=float)
-    start = tool_y_yaw(q, base) if from_yaw is None else from_yaw
-    turn = math.remainder(yaw - start, 2 * math.pi)
+    turn = math.remainder(yaw - from_yaw, 2 * math.pi)
     for sign in (1.0, -1.0):
         goal = q.copy()
         goal[5] = wrist_turn(q[5], sign * turn)

@@ -53,10 +53,10 @@ from skills.grasp_plan import (
     GraspPlan,
     GraspPlanError,
     ObjectEstimate,
+    arm_around,
     as_estimate,
     collision_model,
     down_pose,
-    fingers_around,
     plan_grasp,
 )
 from skills.grasp_state import (
@@ -209,8 +209,9 @@ class _GraspBehaviour(RobotProcedure):
     def around(self, target: ObjectEstimate) -> bool:
         """Whether the open fingers stand around the target at its grasp height already (the
         last straddle of its localization left them there)."""
-        width = self.snap.gripper_width
-        return fingers_around(self.tool(), width, target, self.params, self.workcell.table_height)
+        assert self.robot is not None
+        q, width = self.robot.commanded_q, self.snap.gripper_width
+        return arm_around(q, width, target, self.params, self.workcell.table_height)
 
     def z_safe(self) -> float:
         """A TCP height whose fingertips pass above every object the size class allows."""

@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from robots import model as rm
-from robots.kinematics import ik, tool_y_yaw
+from robots.kinematics import ik, tool_pose, tool_y_yaw
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import BoxObstacle, bin_obstacles, hypothesis_obstacle, table_obstacle
@@ -361,6 +361,15 @@ def fingers_around(
         return False
     closing = math.atan2(tool[1, 1], tool[0, 1])
     return half_extent_along(target, closing) + off + AROUND_ROOM_M < width / 2
+
+
+def arm_around(
+    q: np.ndarray, width: float, target: ObjectEstimate, params: GraspParams, table_z: float
+) -> bool:
+    """`fingers_around` for the arm at joints q (its base stands at table height)."""
+    base = np.eye(4)
+    base[2, 3] = table_z
+    return fingers_around(tool_pose(q, base), width, target, params, table_z)
 
 
 def plan_grasp(

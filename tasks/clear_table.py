@@ -23,15 +23,13 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from robots.kinematics import tool_pose
 from robots.robot import Robot
 from skills.calibrate import CalibrateSkin
 from skills.grasp import GraspLog, LetGo, grasp_sequence
-from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate, fingers_around
+from skills.grasp_plan import GraspParams, ObjectEstimate, arm_around, as_estimate
 from skills.localize import LocalizeParams
 from skills.place import PlaceParams, place_sequence
 from skills.relocalize import relocalize_subtree
@@ -361,16 +359,11 @@ def clearing(scenario: Scenario, workcell: Workcell, look: str = "first") -> For
         keys["results_key"],
         workcell.bin_position,
         workcell.max_object_height,
-        first=lambda robot, estimate: _fingers_around(robot, estimate, workcell, grasp),
+        # The one the open fingers stand around already (its localization's last straddle).
+        first=lambda robot, estimate: arm_around(
+            robot.commanded_q, robot.sense().gripper_width, estimate, grasp, workcell.table_height
+        ),
     )
-
-
-def _fingers_around(robot: Robot, estimate: ObjectEstimate, workcell: Workcell, grasp: GraspParams) -> bool:
-    """Whether the open fingers stand around the estimate at its grasp height (`fingers_around`)."""
-    base = np.eye(4)
-    base[2, 3] = workcell.table_height
-    tool = tool_pose(robot.commanded_q, base)
-    return fingers_around(tool, robot.sense().gripper_width, estimate, grasp, workcell.table_height)
 
 
 class ClearedAny(py_trees.behaviour.Behaviour):

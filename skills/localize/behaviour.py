@@ -264,15 +264,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
                 gripper_width=snap.gripper_width,
             )
 
-        result = self._transit(to_pose)
-        if not result.ok and (yield from self._escape(result.reason)):
-            result = self._transit(to_pose)
-        if not result.ok or result.path is None:
-            self.feedback_message = f"cannot reach above the hypothesis: {result.reason}"
-            return False
-        guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
-        yield _Move("over", result.path, self.params.approach_speed_m_s, guard, tool=False)
-        if not self._arrived():
+        if not (yield from self._planned_move(to_pose, "over", "cannot reach above the hypothesis")):
             return False
         yield from self._line_to(pose[:3, 3], self.params.return_speed_m_s, "settle")
         return True
@@ -291,11 +283,16 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
                 self._world, self._robot_q(), q, time_budget_s=1.0, seed=0, gripper_width=snap.gripper_width
             )
 
-        result = self._transit(to_q)
+        return (yield from self._planned_move(to_q, what, "no path"))
+
+    def _planned_move(self, planned: Callable[[], PlanResult], what: str, failure: str) -> Iterator[_Step]:
+        """Plan (out of a hypothesis' margin first if the start is in it) and follow the path
+        above everything expected, guarded; whether the arm got there."""
+        result = self._transit(planned)
         if not result.ok and (yield from self._escape(result.reason)):
-            result = self._transit(to_q)
+            result = self._transit(planned)
         if not result.ok or result.path is None:
-            self.feedback_message = f"no path: {result.reason}"
+            self.feedback_message = f"{failure}: {result.reason}"
             return False
         guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
         yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False)
@@ -367,7 +364,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
                     return
                 q = self._robot_q()
             yaw = math.atan2(pose[1, 1], pose[0, 1])
-            goal = wrist_turned(q, yaw, self._base(), from_yaw=math.atan2(here[1, 1], here[0, 1]))
+            goal = wrist_turned(q, yaw, math.atan2(here[1, 1], here[0, 1]), self._base())
             if goal is not None:
                 guard = GuardSpec(ALL_PADS, wrench_force_n=15.0)
                 path = np.array([q, goal])

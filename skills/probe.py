@@ -101,6 +101,10 @@ def _rect_distance(points: np.ndarray, cx: float, cy: float, ha: float, hb: floa
 
 SPAN_MARGIN_M = 0.02  # a rectangle's side may exceed the touches' widest spread by this much
 OUTLIER_M = 0.004  # a touch this far off the fitted outline is dropped (up to two of them)
+# A start converges in 10-60 evaluations; one still going at 100 is a rectangle whose sides run
+# free along touches on two facing sides (the span check drops it), and scipy's default of 500
+# spent most of the fit's time on those.
+MAX_EVALUATIONS = 100
 
 
 def fit_footprint(
@@ -270,7 +274,13 @@ def _fit(
     data = (pts, normals, offsets)
     r0 = float(np.mean(np.linalg.norm(pts - guess, axis=1)))
     circ = least_squares(
-        circle_residuals, (*guess, r0), jac=circle_jacobian, args=data, loss="soft_l1", f_scale=0.003
+        circle_residuals,
+        (*guess, r0),
+        jac=circle_jacobian,
+        args=data,
+        loss="soft_l1",
+        f_scale=0.003,
+        max_nfev=MAX_EVALUATIONS,
     )
     rms_c = float(np.sqrt(np.mean(circle_residuals(circ.x, *data) ** 2)))
 
@@ -285,7 +295,12 @@ def _fit(
         ha0 = float(np.max(np.abs(rel @ (c, s))))
         hb0 = float(np.max(np.abs(rel @ (-s, c))))
         sol = least_squares(
-            rect.residuals, (*guess, ha0, hb0, yaw0), jac=rect.jacobian, loss="soft_l1", f_scale=0.003
+            rect.residuals,
+            (*guess, ha0, hb0, yaw0),
+            jac=rect.jacobian,
+            loss="soft_l1",
+            f_scale=0.003,
+            max_nfev=MAX_EVALUATIONS,
         )
         rms = float(np.sqrt(np.mean(rect.residuals(sol.x) ** 2)))
         if 2 * max(abs(sol.x[2]), abs(sol.x[3])) > span + SPAN_MARGIN_M:

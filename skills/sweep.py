@@ -275,19 +275,24 @@ class SweepTable(py_trees.behaviour.Behaviour):
         outside the region (a cane arc), so landing there needs no check against what was felt.
         """
         min_stretch = math.radians(2.0)
-        # Start on free ground: back away from the stretch if known objects lie under the start.
-        direction = math.copysign(1.0, b - a)
-        landed = yield from self._land(
-            shape,
-            a,
-            -direction,
-            a - direction * math.radians(40.0),
-            check=not outside_ends,
-            seek_free=FREE_SEEK_RAD,
-        )
+        # Start on free ground: back away from the stretch if known objects lie under the start;
+        # where they lie under every start before it, from its other end (seed 149's bottle hid
+        # in a sliver whose near end lay behind a box).
+        for first, last in ((a, b), (b, a)):
+            direction = math.copysign(1.0, last - first)
+            landed = yield from self._land(
+                shape,
+                first,
+                -direction,
+                first - direction * math.radians(40.0),
+                check=not outside_ends,
+                seek_free=FREE_SEEK_RAD,
+            )
+            if landed is not None or outside_ends:
+                break
         if landed is None:
             return
-        todo: list[tuple[float, float, bool]] = [(landed, b, True)]
+        todo: list[tuple[float, float, bool]] = [(landed, last, True)]
         ends = {round(a, 6), round(b, 6)} if outside_ends else set()
         while todo:
             start, end, low = todo.pop()

@@ -70,7 +70,10 @@ class SweepParams(BaseModel):
     move_speed_scale: float = Field(0.6, gt=0.0, le=1.0)  # for the repositioning moves at hover height
     cell_m: float = Field(0.01, gt=0.0)  # coverage grid resolution (m)
     min_unexplored_cells: int = Field(6, ge=1)  # a smaller unexplored patch cannot hide an object
-    min_pass_cells: int = Field(30, ge=1)  # a tip pass must reach this many unexplored cells
+    # A tip pass must reach this many unexplored cells: the smallest footprint's (a disc of
+    # object_min_half_width covers 12.6 cells of 1 cm). At 30, seed 149's bottle stood unfelt in
+    # a 21-cell sliver beside a box.
+    min_pass_cells: int = Field(12, ge=1)
     explained_m: float = Field(0.05, ge=0.0)  # cells this close to a felt point belong to its object
     max_tip_passes: int = Field(12, ge=0)
     # The end-effector baseline (`skills.sweep_ee`): straight guarded tool lines, the gripper alone.

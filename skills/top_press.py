@@ -21,6 +21,8 @@ FINGER_END_BELOW_SENSOR = rm.FT_THICKNESS + rm.GRIPPER_BODY_LENGTH + rm.FINGER_L
 """... to the fingers' lower ends (a finger, not the bottom, met the top)."""
 MIN_FORCE_N = 2.0  # below this the noise places the press nowhere in particular
 RIM_M = 0.02  # a top's rim may press this far beyond the bottom's edge (the soft shell's side)
+SIDE_FORCE_N = 1.0  # a press this firm tells at least the side it pressed on
+SIDE_M = 0.008  # ... where it pressed at least this far off the middle
 
 
 def pressed_point(
@@ -33,13 +35,30 @@ def pressed_point(
         tcp: the 4x4 world pose of the TCP (its axes are the sensor's, pointing down).
         depth: how far below the sensor the top pressed (the bottom's face, or a finger's end).
     """
-    fx, fy, fz, tx, ty = (float(v) for v in np.asarray(wrench, dtype=float)[:5])
-    if -fz < MIN_FORCE_N:
+    if -float(wrench[2]) < MIN_FORCE_N:
         return None
-    d = depth
-    # tau = r x F with r = (x, y, d): tau_x = y fz - d fy, tau_y = d fx - x fz.
-    local = np.array([(d * fx - ty) / fz, (tx + d * fy) / fz])
+    local = _local(wrench, depth)
     half = np.array(rm.GRIPPER_BODY_SIZE[:2]) / 2 + rm.PAD_THICKNESS + RIM_M
     if np.any(np.abs(local) > half):
         return None
     return tcp[:2, 3] + tcp[:2, :2] @ local
+
+
+def pressed_side(wrench: np.ndarray, depth: float = BOTTOM_BELOW_SENSOR) -> float | None:
+    """To which side along the tool's x (across the finger pads) a top pressed: +1, -1, or None.
+
+    The side holds where the place does not: a rim under the bottom's edge, pressed lightly
+    (1.4 N) or with its friction levered by the depth, puts the point 3-7 cm short of the
+    edge, on the right side (tests: a can 7 and 8 cm off the landing across the pads).
+    """
+    if -float(wrench[2]) < SIDE_FORCE_N:
+        return None
+    across = float(_local(wrench, depth)[0])
+    return None if abs(across) < SIDE_M else float(np.sign(across))
+
+
+def _local(wrench: np.ndarray, depth: float) -> np.ndarray:
+    """Where on a plane `depth` below the sensor a push up produces the wrench (tool x, y)."""
+    fx, fy, fz, tx, ty = (float(v) for v in np.asarray(wrench, dtype=float)[:5])
+    # tau = r x F with r = (x, y, d): tau_x = y fz - d fy, tau_y = d fx - x fz.
+    return np.array([(depth * fx - ty) / fz, (tx + depth * fy) / fz])

@@ -9,6 +9,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from robots import model as rm
 from skills.guards import GuardSpec
 from skills.hypothesis import UNSURE_CONFIDENCE, Hypothesis
 from skills.localize.outline import (
@@ -30,6 +31,7 @@ from skills.localize.steps import (
 from skills.motion.poses import down_pose
 from skills.probe import FootprintFit, Support, Touch, fit_footprint, taxel_offset
 from skills.probe_guards import window_load
+from skills.top_press import pressed_side
 
 
 class FingerProbes:
@@ -75,7 +77,7 @@ class FingerProbes:
                 # would sweep the table blindly (what the near side met may be another's edge)
                 yield from self._rise_clear()
                 return None
-            top, height = felt, felt - z0
+            top, height, landed_at = felt, felt - z0, centre
             z_probe = max(top - p.probe_below_top_m, low)
             # Up off the top: pad 10 still presses on it, and its lagging reading rises on.
             off = GuardSpec(tuple(x for x in ALL_PADS if x != 10), wrench_force_n=15.0)
@@ -144,10 +146,36 @@ class FingerProbes:
                     shifts[n_try + 1 : n_try + 2] = [math.copysign(0.01, across)]
                 elif found:
                     break
+        fit = fit_footprint(touches, tuple(centre), supports)
+        if find_top and fit is None and not self._over_budget():
+            # A top under pad 10, and too few sides between the fingers for an outline: the
+            # bottom's edge landed on a rim (seed 138: a can's, 9 cm across the line).
+            beside = yield from self._rim_side(h, landed_at, yaw0)
+            if beside is not None:
+                return (yield from self._fingers(h, beside[1], supports, beside[0], yaw0))
         if not (self.hand_off and self._last_one):
             yield from self._rise_clear()  # in one go: whatever comes next starts from above it all
-        fit = fit_footprint(touches, tuple(centre), supports)
         return self._refined(h, fit, centre, height, len(touches) + len(supports))
+
+    def _rim_side(self, h: Hypothesis, at: np.ndarray, yaw: float) -> Iterator[_Step]:
+        """Pad 10 landed on a top at `at` that the fingers' strip missed: landed again and
+        pressed, the wrench says to which side across the line it lies. (top z, the centre to
+        straddle from), or None if it cannot say.
+
+        Only the side is taken (`pressed_side`). The near side still holds along the line;
+        across it the top's rim lay under the bottom's edge, so the object's centre lies beyond
+        that edge by about the narrowest half-width, and the first straddle's taxels centre it.
+        """
+        landed = yield from self._body_top(at, yaw, h)
+        if landed is None or landed.top is None or landed.wrench is None:
+            return None
+        side = pressed_side(landed.wrench)
+        if side is None:
+            return None
+        assert self._robot is not None
+        x_dir = self._tcp(self._robot.sense())[:2, 0]  # the tool's x: across the finger pads
+        beyond = rm.GRIPPER_BODY_SIZE[0] / 2 + rm.PAD_THICKNESS + self.params.min_half_width
+        return landed.top, at + side * beyond * x_dir
 
     def _straddle(
         self,

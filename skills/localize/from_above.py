@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,6 +28,15 @@ from skills.localize.steps import (
     _Step,
 )
 from skills.top_press import FINGER_END_BELOW_SENSOR, pressed_point
+
+
+class _Landed(NamedTuple):
+    """What a landing of the open gripper met: a top under pad 10 (its z, where it pressed, and
+    the wrench held pressing), or a finger's end stopped on something (top None, the finger's xy)."""
+
+    top: float | None
+    at: np.ndarray
+    wrench: np.ndarray | None = None
 
 
 class FromAbove:
@@ -63,30 +73,38 @@ class FromAbove:
             if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
                 continue  # that is another object's top
             tried += 1
-            landed = yield from self._body_top(point, yaw, h)
-            # Pressed near the bottom's edge: the top reaches out beyond it; land again over
-            # where it pressed, until the top presses near the middle (its centre). A finger
-            # stopped on something: a top stands under that finger; the bottom lands there
-            # (unless the bottom has felt a top already: a finger then met its rim).
-            for _ in range(2):
-                if landed is None or np.linalg.norm(landed[1] - point) < 0.02 or self._over_budget():
-                    break
-                point = landed[1]
-                again = yield from self._body_top(point, yaw, h)
-                if again is not None and (again[0] is not None or landed[0] is None):
-                    landed = again
-                elif landed[0] is None:
-                    landed = None
-            if landed is not None and landed[0] is not None:
-                top, hit = landed
+            landed = yield from self._landing_from(point, yaw, h)
+            if landed is not None:
+                top, hit = landed.top, landed.at
                 break
         if hit is None:
             yield from self._rise_clear()
             return None if tried else h
         return (yield from self._fingers(h, hit, [], top, line_yaw))
 
+    def _landing_from(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Step]:
+        """Pad 10 landed on a top at point, or where the landings there lead (`at`: its centre),
+        or None if none met a top.
+
+        Pressed near the bottom's edge, the top reaches out beyond it: land again over where it
+        pressed, until the top presses near the middle (its centre). A finger stopped on
+        something: a top stands under that finger; the bottom lands there (unless the bottom
+        has felt a top already: a finger then met its rim).
+        """
+        landed = yield from self._body_top(point, yaw, h)
+        for _ in range(2):
+            if landed is None or np.linalg.norm(landed.at - point) < 0.02 or self._over_budget():
+                break
+            point = landed.at
+            again = yield from self._body_top(point, yaw, h)
+            if again is not None and (again.top is not None or landed.top is None):
+                landed = again
+            elif landed.top is None:
+                landed = None
+        return landed if landed is not None and landed.top is not None else None
+
     def _body_top(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Step]:
-        """The open gripper lowered at point until pad 10's bottom meets a top: (top z, its centre).
+        """The open gripper lowered at point until pad 10's bottom meets a top (`at`: its centre).
 
         Quickly until the fingertips are at the highest top there can be, at the fingers'
         descending speed until pad 10 is, then slowly to the lowest; the wrist's wrench (pad 10
@@ -129,7 +147,7 @@ class FromAbove:
             tcp = self._tcp(result.snap)
             side = -1.0 if result.reason.startswith("taxels right") else 1.0  # the left finger is +y
             finger = tcp[:2, 3] + side * tcp[:2, 1] * result.snap.gripper_width / 2
-            landed = (None, finger)
+            landed = _Landed(None, finger)
         if result.touched and felt and not high:
             z_tcp = float(self._tcp(result.snap)[2, 3])
             wrench, bottom = yield from self._firm_wrench()
@@ -139,7 +157,7 @@ class FromAbove:
             else:  # a finger's rigid end met a top (the wrench, with pad 10 untouched): under it
                 top = z_tcp - TIP_BELOW_TCP
                 at = pressed_point(wrench, tcp, FINGER_END_BELOW_SENSOR)
-            landed = (top, point if at is None else at)
+            landed = _Landed(top, point if at is None else at, wrench)
             # Off the top first: a guard started while pressing lets the rise go.
             up = tcp[:3, 3] + np.array([0.0, 0.0, 0.02 + PRESS_M])
             yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)

@@ -44,14 +44,23 @@ KEY = "/explore/hypotheses"
 
 
 @contextmanager
-def _probing(tmp_path, spec: str) -> Iterator[tuple[Episode, PlacedObject, np.ndarray, LocalizeHypotheses]]:
+def _probing(
+    tmp_path, spec: str, across_m: float | None = None
+) -> Iterator[tuple[Episode, PlacedObject, np.ndarray, LocalizeHypotheses]]:
     """One object alone on the table, a hypothesis where a sweep would leave it, and the
-    localization set up to pin it down: (episode, the object, its true centre, the behaviour)."""
+    localization set up to pin it down: (episode, the object, its true centre, the behaviour).
+
+    `across_m`: the hypothesis instead this far off across the arm's line, and sure of it.
+    """
     scn = scenario(tmp_path, [spec], region=(0.69, 0.71, -0.01, 0.01), budget=150)
     episode = started(scn)
     try:
         obj = episode.judge.world.objects[0]
         centre, h = as_a_sweep_leaves_it(obj)
+        if across_m is not None:
+            radial = np.array(h.axis)
+            guess = centre + 0.04 * radial + across_m * np.array([-radial[1], radial[0]])
+            h = h.with_(position=tuple(guess), uncertainty=(0.1, 0.005))
         localize = LocalizeHypotheses("Localize", workcell(scn))
         root = py_trees.composites.Sequence(
             "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]
@@ -146,6 +155,7 @@ def test_fit_keeps_a_rectangle_within_the_touches_spread():
 GLASS = "{name: glass, shape: cylinder, radius: 0.03, height: 0.15, mass: 0.2, fragile: {break_force_n: 15}}"
 # Tips at 0.14 N where the fingertips probe it, 20 cm up: below the taxels' probing limit.
 BOTTLE = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1, friction: 0.9}"
+CAN = "{name: can, shape: cylinder, radius: 0.04, height: 0.185, mass: 0.3, friction: 0.9}"
 
 
 def test_probing_a_light_tall_bottle_finds_it_without_tipping_it(tmp_path):
@@ -156,6 +166,18 @@ def test_probing_a_light_tall_bottle_finds_it_without_tipping_it(tmp_path):
         (found,) = py_trees.blackboard.Blackboard.storage[KEY]
         assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01
         assert found.size[0] == pytest.approx(0.06, rel=0.1)
+
+
+def test_a_top_felt_at_the_bottoms_edge_leads_the_fingers_over_the_object(tmp_path):
+    """Seed 138: pad 8, 22 cm long across the line, felt the near side of a can 8 cm off a
+    hypothesis sure of where it stood across the line, so the gripper's bottom landed on the
+    can's rim and the fingers straddled empty table. The wrench's side leads them to it."""
+    with _probing(tmp_path, CAN, across_m=0.08) as (episode, _, centre, _):
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01, found
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
 
 
 def test_the_gripper_lands_on_a_glass_top_gently_and_measures_its_height(tmp_path):

@@ -10,7 +10,7 @@ from skills.calibrate import CalibrateSkin
 from skills.hypothesis import Hypothesis
 from skills.localize import LocalizeHypotheses
 from skills.motion.poses import down_pose
-from skills.top_press import BOTTOM_BELOW_SENSOR, pressed_point
+from skills.top_press import BOTTOM_BELOW_SENSOR, pressed_point, pressed_side
 from tasks.episode import workcell
 from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
 
@@ -28,6 +28,19 @@ def test_a_sideways_force_on_the_bottom_does_not_move_the_point_pressed():
     assert xy is not None
     assert np.allclose(xy, tcp[:2, 3] + tcp[:2, :2] @ r[:2], atol=1e-9)
     assert pressed_point(wrench * 0.3, tcp) is None  # 1.2 N: too light to place
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_a_light_press_at_the_bottoms_edge_still_tells_its_side(side):
+    # A rim 4 cm across the pads, pressing 1.4 N: too light to place, enough to tell the side.
+    r = np.array([0.04 * side, 0.01, BOTTOM_BELOW_SENSOR])
+    force = np.array([0.1, 0.2, -1.4])
+    wrench = np.concatenate([force, np.cross(r, force)])
+    assert pressed_point(wrench, down_pose((0.8, 0.0, 0.3), 0.0)) is None
+    assert pressed_side(wrench) == side
+    middle = np.concatenate([force, np.cross(np.array([0.002, 0.03, BOTTOM_BELOW_SENSOR]), force)])
+    assert pressed_side(middle) is None  # under the middle across the pads: no side
+    assert pressed_side(wrench * 0.5) is None  # 0.7 N: noise
 
 
 class _NoLowApproach(LocalizeHypotheses):

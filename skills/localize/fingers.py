@@ -119,9 +119,18 @@ class FingerProbes:
                 if shift:
                     yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
                     centre = centre + shift * x_dir
+                    # Across the strip the fingers' edges lead, where no taxel is: stopped when
+                    # the wrist feels them held back (seed 115: a finger left resting on a box's
+                    # top edge pushed it over at 160 N under the default 15 N guard).
                     yield from self._line_to(
-                        np.array([*centre, top + 0.02 + TIP_BELOW_TCP]), p.return_speed_m_s, "across"
+                        np.array([*centre, top + 0.02 + TIP_BELOW_TCP]),
+                        p.return_speed_m_s,
+                        "across",
+                        GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n),
+                        against=True,
                     )
+                    if self._result is not None and self._result.touched:
+                        break  # something stands higher than the top there: no straddle under it
                 # Along the line the centre is a guess towards the far side: slide past it.
                 found = yield from self._straddle(
                     centre,

@@ -6,12 +6,14 @@ import numpy as np
 import py_trees
 import pytest
 
+from skills.calibrate import CalibrateSkin
 from skills.contact import estimate_contact, pad_motion
 from skills.coverage import CoverageMap
+from skills.hypothesis import Hypothesis
 from skills.sweep import SweepTable
 from skills.sweep_plan import ArmShape, SweepParams, footprint, heading, pan_for, tip_shapes
 from tasks.episode import workcell
-from tests.explore_setup import run_until_done, scenario, started
+from tests.explore_setup import Put, blackboard, run_until_done, scenario, started, with_tree
 
 CAN = "{name: can, shape: cylinder, radius: 0.035, height: 0.2, mass: 0.3}"
 
@@ -131,3 +133,56 @@ def test_a_tip_shape_puts_the_wrist_where_asked_elbow_up_and_the_tool_up():
             assert elbow[2] > under  # elbow up
             solved += 1
     assert solved >= 40
+
+
+def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_path):
+    """Explore seed 149: known objects stood under every landing before a shadow's near end, so
+    its pass was dropped and the bottle in it never felt. The pass now starts from the far end."""
+    scn = scenario(tmp_path, [CAN], region=(0.6, 0.9, -0.15, 0.15), budget=60)
+    episode = started(scn)
+    try:
+        can = episode.judge.world.objects[0]
+        centre = np.array(can.initial_position[:2])
+        r, phi = float(np.hypot(*centre)), math.atan2(centre[1], centre[0])
+        params = SweepParams(tip_reaches=(round(r, 3),))
+        wc = workcell(scn)
+        coverage = CoverageMap(wc, params)  # explored, but for a shadow around the can
+        coverage.covered[:] = True
+        coverage.covered[(np.abs(coverage.phi - phi) < math.radians(8)) & (np.abs(coverage.r - r) < 0.05)] = (
+            False
+        )
+        # Known boxes 15 cm further out, all along the side the arm comes from (heading 0): no
+        # landing there within 40 degrees keeps its pads clear of them; the pass itself does.
+        known = [
+            Hypothesis(
+                f"k{i}", ((r + 0.15) * math.cos(a), (r + 0.15) * math.sin(a)), (0.06, 0.06), 0.0, 0.25
+            ).with_(localized=True, shape="box", confidence=1.0)
+            for i, a in enumerate(phi + math.radians(d) for d in range(14, 70, 8))
+        ]
+        sweep = SweepTable(
+            "Tips",
+            wc,
+            params,
+            "/t/contacts",
+            coverage_key="/t/coverage",
+            phase="tips",
+            hypotheses_key="/t/known",
+        )
+        with_tree(
+            episode,
+            py_trees.composites.Sequence(
+                "Shadow",
+                memory=True,
+                children=[CalibrateSkin(), Put("/t/coverage", coverage), Put("/t/known", known), sweep],
+            ),
+        )
+        assert run_until_done(episode, 60) == py_trees.common.Status.SUCCESS
+        felt = [c for c in blackboard("/t/contacts") if c.source == "sweep"]
+        gaps = [
+            np.abs(np.linalg.norm(c.candidate_points()[:, :2] - centre, axis=1) - 0.035).min() for c in felt
+        ]
+        assert felt and min(gaps) < 0.01, gaps
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01
+    finally:
+        episode.client.disconnect()

@@ -70,9 +70,9 @@ class SweepParams(BaseModel):
     move_speed_scale: float = Field(0.6, gt=0.0, le=1.0)  # for the repositioning moves at hover height
     cell_m: float = Field(0.01, gt=0.0)  # coverage grid resolution (m)
     min_unexplored_cells: int = Field(6, ge=1)  # a smaller unexplored patch cannot hide an object
-    # A tip pass must reach this many unexplored cells: the smallest footprint's (a disc of
-    # object_min_half_width covers 12.6 cells of 1 cm). At 30, seed 149's bottle stood unfelt in
-    # a 21-cell sliver beside a box.
+    # A tip pass must reach this many unexplored cells (possible centres) to be worth its landing
+    # and rise. At 30, explore seed 149's bottle stood unfelt in a 21-cell sliver beside a box; at
+    # 12, clear_table seed 11's final look spends 23 s more on two slivers where nothing stood.
     min_pass_cells: int = Field(12, ge=1)
     explained_m: float = Field(0.05, ge=0.0)  # cells this close to a felt point belong to its object
     max_tip_passes: int = Field(12, ge=0)

@@ -45,13 +45,15 @@ class FingerProbes:
         top: float | None,
         yaw0: float,
         find_top: bool = False,
+        follow_finger: bool = True,
     ) -> Iterator[_Step]:
         """Taxel straddles around centre in up to `directions` closing directions, then the fit.
 
         `top`: the top's z if something felt it; unknown, the fingers come down from above the
         tallest object expected and probe low. `find_top`: the first descent lands the gripper's
         soft bottom (pad 10) on the top between the open fingers (`_land_on_top`); None if it
-        found none.
+        found none. `follow_finger`: where the first straddle's fingers come down onto a top, the
+        straddles start again half way to that finger (once).
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -141,6 +143,15 @@ class FingerProbes:
                     0.02 if k == 0 else -0.005,
                     known_top=height is not None,
                 )
+                if follow_finger and k == 0 and self._finger_on_top is not None:
+                    # A finger's end came down onto a top: the bottom had landed on its rim
+                    # (seed 159: a can 5.5 cm along the closing axis), so its centre lies between
+                    # there and that finger, within the top's reach of the finger. The straddles
+                    # start again half way, where the slides along the axis find both sides (the
+                    # finger itself would be as far off the other way; the wrench's pressed point
+                    # wanders by 2-3 cm from landing to landing).
+                    midway = centre + 0.5 * (self._finger_on_top - centre)
+                    return (yield from self._fingers(h, midway, supports, top, yaw0, follow_finger=False))
                 touches += found
                 if len(found) == 2:  # re-centre along this direction
                     mid = 0.5 * (np.dot(found[0].point, w) + np.dot(found[1].point, w))
@@ -161,7 +172,9 @@ class FingerProbes:
             # bottom's edge landed on a rim (seed 138: a can's, 9 cm across the line).
             beside = yield from self._rim_side(h, landed_at, yaw0)
             if beside is not None:
-                return (yield from self._fingers(h, beside[1], supports, beside[0], yaw0))
+                return (
+                    yield from self._fingers(h, beside[1], supports, beside[0], yaw0, follow_finger=False)
+                )
         if not (self.hand_off and self._last_one):
             yield from self._rise_clear()  # in one go: whatever comes next starts from above it all
         return self._refined(h, fit, centre, height, len(touches) + len(supports))
@@ -214,7 +227,10 @@ class FingerProbes:
             yield from self._line_to(
                 np.array([*centre, z_probe]), speed, "descend", guard, taxel_n=p.taxel_force_n
             )
+        self._finger_on_top = None
         if self._result is not None and self._result.touched:  # brushed something going down
+            if self._result.reason.startswith("taxels"):
+                self._finger_on_top = self._stopped_finger(self._result)
             yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
             return []
         found = []

@@ -25,6 +25,7 @@ from skills.localize.steps import (
     TIP_BELOW_TCP,
     _Grip,
     _Hold,
+    _Result,
     _Step,
 )
 from skills.top_press import FINGER_END_BELOW_SENSOR, MIN_FORCE_N, pressed_point
@@ -144,10 +145,7 @@ class FromAbove:
         landed = None
         felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
         if result.touched and result.reason.startswith("taxels") and what in ("descend", "top"):
-            tcp = self._tcp(result.snap)
-            side = -1.0 if result.reason.startswith("taxels right") else 1.0  # the left finger is +y
-            finger = tcp[:2, 3] + side * tcp[:2, 1] * result.snap.gripper_width / 2
-            landed = _Landed(None, finger)
+            landed = _Landed(None, self._stopped_finger(result))
         if result.touched and felt and not high:
             z_tcp = float(self._tcp(result.snap)[2, 3])
             wrench, bottom = yield from self._firm_wrench()
@@ -167,6 +165,12 @@ class FromAbove:
             yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)
         self.feedback_message = f"top: {result.reason or 'nothing'}"
         return landed
+
+    def _stopped_finger(self, result: _Result) -> np.ndarray:
+        """The xy of the finger whose taxels stopped a move (the left finger is the tool's +y)."""
+        tcp = self._tcp(result.snap)
+        side = -1.0 if result.reason.startswith("taxels right") else 1.0
+        return tcp[:2, 3] + side * tcp[:2, 1] * result.snap.gripper_width / 2
 
     def _firm_wrench(self) -> Iterator[_Step]:
         """Pad 10 pressed a few mm further onto the top it met, then the wrench held still.

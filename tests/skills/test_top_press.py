@@ -122,6 +122,15 @@ def test_from_above_a_finger_stopped_on_a_top_sends_the_soft_bottom_there(tmp_pa
     assert not report["toppled"] and report["max_moved_m"] < 0.01
 
 
+def test_from_above_a_straddle_whose_finger_comes_down_onto_the_top_starts_again_half_way(tmp_path):
+    # 4 cm off across the line: the bottom lands on the can's rim and the first straddle's finger
+    # comes down onto its top (explore seed 159). Before: the strip shifted across the axis, felt
+    # nothing, and the guess 4 cm off was kept, no shape.
+    _, centre, found, report = _from_above(tmp_path, CAN, 0.04)
+    assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01, found
+    assert not report["toppled"] and report["max_moved_m"] < 0.01
+
+
 class _NumbFingers(_NoLowApproach):
     """The finger pads feel no side (as when the top met was another's rim, 10 cm off)."""
 

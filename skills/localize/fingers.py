@@ -52,8 +52,9 @@ class FingerProbes:
         `top`: the top's z if something felt it; unknown, the fingers come down from above the
         tallest object expected and probe low. `find_top`: the first descent lands the gripper's
         soft bottom (pad 10) on the top between the open fingers (`_land_on_top`); None if it
-        found none. `follow_finger`: where the first straddle's fingers come down onto a top, the
-        straddles start again half way to that finger (once).
+        found none, and if it landed on a rim the straddles then miss, the wrench's side leads
+        them to it (`_rim_side`). `follow_finger`: where the first straddle's fingers come down
+        onto a top, the straddles start again half way to that finger (once).
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -172,9 +173,8 @@ class FingerProbes:
             # bottom's edge landed on a rim (seed 138: a can's, 9 cm across the line).
             beside = yield from self._rim_side(h, landed_at, yaw0)
             if beside is not None:
-                return (
-                    yield from self._fingers(h, beside[1], supports, beside[0], yaw0, follow_finger=False)
-                )
+                rim_top, rim_centre = beside
+                return (yield from self._fingers(h, rim_centre, supports, rim_top, yaw0, follow_finger=False))
         if not (self.hand_off and self._last_one):
             yield from self._rise_clear()  # in one go: whatever comes next starts from above it all
         return self._refined(h, fit, centre, height, len(touches) + len(supports))

@@ -49,7 +49,7 @@ def pressed_side(wrench: np.ndarray, depth: float = BOTTOM_BELOW_SENSOR) -> floa
 
     The side holds where the place does not: a rim under the bottom's edge, pressed lightly
     (1.4 N) or with its friction levered by the depth, puts the point 3-7 cm short of the
-    edge, on the right side (tests: a can 7 and 8 cm off the landing across the pads).
+    edge, on the right side (measured: a can 7 and 8 cm off the landing across the pads).
     """
     if -float(wrench[2]) < SIDE_FORCE_N:
         return None

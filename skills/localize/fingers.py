@@ -74,13 +74,14 @@ class FingerProbes:
         # across until the taxels say the fingers' strip runs through the middle of the outline.
         if not (yield from self._move_above(centre, yaw0)):  # no path, or stopped on the way
             return self._refined(h, None, centre, height, len(supports))
+        landed_at = centre  # where a top under pad 10 was met, if find_top
         if find_top:
             felt = yield from self._land_on_top(centre, low + 0.02)
             if felt is None:  # nothing under the gripper's bottom: no straddles low down, they
                 # would sweep the table blindly (what the near side met may be another's edge)
                 yield from self._rise_clear()
                 return None
-            top, height, landed_at = felt, felt - z0, centre
+            top, height = felt, felt - z0
             z_probe = max(top - p.probe_below_top_m, low)
             # Up off the top: pad 10 still presses on it, and its lagging reading rises on.
             off = GuardSpec(tuple(x for x in ALL_PADS if x != 10), wrench_force_n=15.0)

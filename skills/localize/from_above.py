@@ -28,7 +28,7 @@ from skills.localize.steps import (
     _Result,
     _Step,
 )
-from skills.top_press import FINGER_END_BELOW_SENSOR, MIN_FORCE_N, pressed_point
+from skills.top_press import BOTTOM_BELOW_SENSOR, FINGER_END_BELOW_SENSOR, MIN_FORCE_N, pressed_point
 
 
 class _Landed(NamedTuple):
@@ -151,15 +151,16 @@ class FromAbove:
             wrench, bottom = yield from self._firm_wrench()
             tcp = self._tcp(self._robot.sense())
             if bottom:
-                top, at = z_tcp + BODY_ABOVE_TCP, pressed_point(wrench, tcp)
-                landed = _Landed(top, point if at is None else at, wrench)
+                top, depth = z_tcp + BODY_ABOVE_TCP, BOTTOM_BELOW_SENSOR
             elif -float(wrench[2]) >= MIN_FORCE_N:  # a finger's rigid end met a top: under it
-                top = z_tcp - TIP_BELOW_TCP
-                at = pressed_point(wrench, tcp, FINGER_END_BELOW_SENSOR)
+                top, depth = z_tcp - TIP_BELOW_TCP, FINGER_END_BELOW_SENSOR
+            else:  # nothing firm: pad 10 untouched and the wrist unloaded once pressed, its
+                # first reading was a blip (seed 115: +3 Pa; taken for a finger on a top 13 cm
+                # too low, the fingers came down fast onto the box standing there)
+                top = None
+            if top is not None:
+                at = pressed_point(wrench, tcp, depth)
                 landed = _Landed(top, point if at is None else at, wrench)
-            # Else nothing firm: pad 10 untouched and the wrist unloaded once pressed, its first
-            # reading was a blip (seed 115: +3 Pa; taken for a finger on a top 13 cm too low,
-            # the fingers came down fast onto the box standing there).
             # Off the top first: a guard started while pressing lets the rise go.
             up = tcp[:3, 3] + np.array([0.0, 0.0, 0.02 + PRESS_M])
             yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)

@@ -14,6 +14,7 @@ from pybullet_utils.bullet_client import BulletClient
 from robots.quiet import quiet_stdout
 from robots.robot import Robot, RobotConfig
 from skills.sweep_plan import arm_pose
+from worlds.scene import object_body
 
 PHYSICS_HZ = 240
 STEPS_PER_CONTROL = 4
@@ -37,9 +38,11 @@ class Bench:
 
     def box(self, half, position, mass: float = 0.0, friction: float = 1.0) -> int:
         c = self.client
-        body = c.createMultiBody(
-            mass, c.createCollisionShape(pb.GEOM_BOX, halfExtents=half), basePosition=position
-        )
+        shape = c.createCollisionShape(pb.GEOM_BOX, halfExtents=half)
+        if mass > 0:  # free to move: the world's kind of object
+            body = object_body(c, mass, shape, -1, position)
+        else:
+            body = c.createMultiBody(0, shape, basePosition=position)
         c.changeDynamics(body, -1, lateralFriction=friction, spinningFriction=0.005, frictionAnchor=1)
         return body
 

@@ -59,6 +59,32 @@ can left rocking on its rim rolls round on the rim and gains energy until it fal
 nothing near it. 1 mm is 3 % of what tips a 6 cm wide can, and damps the rim rolling."""
 
 
+SLEEP_THRESHOLD = 0.001
+"""Speed (m/s, rad/s) below which a resting object may fall asleep, after Bullet's 2 s. A
+sleeping object is tested against nothing that sleeps or stands still (the table), which doubles
+the physics' speed (bench/sim_speed.py: 35x to 70x CPU); anything that touches it wakes it.
+Bullet's own threshold, 0.8 m/s, could freeze a slowly tipping object; at 1 mm/s anything that
+visibly moves stays awake."""
+
+
+def object_body(
+    client: BulletClient, mass: float, col: int, vis: int, position, orientation=(0, 0, 0, 1)
+) -> int:
+    """A free object: a rigid body, not a one-link multibody (the physics runs 30 % faster:
+    35x to 46x CPU by bench/sim_speed.py's baseline), that sleeps when at rest."""
+    body = client.createMultiBody(
+        mass, col, vis, basePosition=position, baseOrientation=orientation, useMaximalCoordinates=True
+    )
+    sleep_when_still(client, body)
+    return body
+
+
+def sleep_when_still(client: BulletClient, body: int) -> None:
+    client.changeDynamics(
+        body, -1, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING, sleepThreshold=SLEEP_THRESHOLD
+    )
+
+
 def configure_physics(client: BulletClient, physics_hz: int) -> None:
     client.resetSimulation()
     client.setGravity(0, 0, -9.81)
@@ -71,6 +97,8 @@ def _box(
     col = client.createCollisionShape(pb.GEOM_BOX, halfExtents=half)
     vis = client.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba)
     orn = client.getQuaternionFromEuler((0, 0, yaw))
+    if mass > 0:
+        return object_body(client, mass, col, vis, pos, orn)
     return client.createMultiBody(mass, col, vis, basePosition=pos, baseOrientation=orn)
 
 
@@ -158,7 +186,7 @@ def _spawn(client: BulletClient, spec, index: int, rng: np.random.Generator, bas
         radius, height = sample(spec.radius, rng), sample(spec.height, rng)
         col = client.createCollisionShape(pb.GEOM_CYLINDER, radius=radius, height=height)
         vis = client.createVisualShape(pb.GEOM_CYLINDER, radius=radius, length=height, rgbaColor=colour)
-        body = client.createMultiBody(mass, col, vis, basePosition=(0, 0, base_z + height / 2))
+        body = object_body(client, mass, col, vis, (0, 0, base_z + height / 2))
         footprint = (2 * radius, 2 * radius)
     elif spec.shape == "box":
         size = tuple(sample(v, rng) for v in spec.size)
@@ -166,7 +194,8 @@ def _spawn(client: BulletClient, spec, index: int, rng: np.random.Generator, bas
         footprint, height = (size[0], size[1]), size[2]
     else:
         scale = sample(spec.scale, rng)
-        body = client.loadURDF(str(spec.path), (0, 0, 0), globalScaling=scale)
+        body = client.loadURDF(str(spec.path), (0, 0, 0), globalScaling=scale, useMaximalCoordinates=True)
+        sleep_when_still(client, body)
         if mass is not None:
             client.changeDynamics(body, -1, mass=mass)
         lo, hi = client.getAABB(body, -1)

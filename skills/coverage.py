@@ -244,6 +244,26 @@ class CoverageMap:
             intervals.append((start, headings[-1]))
         return [(a, b) for a, b in intervals if abs(b - a) >= math.radians(2.0)]
 
+    def room_beyond(
+        self,
+        shape: ArmShape,
+        heading: float,
+        direction: float,
+        points: np.ndarray,
+        distance: float,
+        max_height: float,
+        max_angle: float,
+    ) -> float:
+        """How far past `heading`, in `direction` (+1 or -1), a pass may back away to land with its
+        raised pads still clear of known contact points (`safe_intervals`' rule), up to
+        `max_angle`: the heading it may reach, `heading` itself where there is no room."""
+        beyond = self.safe_intervals(
+            shape, heading, heading + direction * max_angle, points, distance, max_height
+        )
+        if beyond and abs(beyond[0][0] - heading) < 1e-9:
+            return beyond[0][1]
+        return heading
+
     def explain_footprint(
         self, position: tuple[float, float], size: tuple[float, float], yaw: float, grow: float
     ) -> None:

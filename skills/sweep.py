@@ -54,6 +54,7 @@ from skills.workcell import Workcell
 MAX_STEPS = 600  # a safety net: no sweep needs this many motions
 RAMP_SCALE = 0.5  # slow moves still accelerate at half the arm's limits
 STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straight up
+BACK_OFF_RAD = math.radians(40.0)  # a pass may back away this far from its stretch to land
 FREE_SEEK_RAD = math.radians(12.0)  # a pass may start this much further out to land quickly
 LANDING_REACH_M = 0.085  # an object of the size class (12 cm across) reaches this far from its centre
 
@@ -249,22 +250,32 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 break
             self.coverage.mark_tried(plan)
             self._label = f"{plan.shape.name} (pass {k})"
-            for a, b in self.coverage.safe_intervals(
-                plan.shape,
-                plan.heading_from,
-                plan.heading_to,
-                self._occupied(p.mid_clearance_depth_m),
-                p.landing_clearance_m,
-                self.workcell.max_object_height,
-            ):
+            keep_off = self._occupied(p.mid_clearance_depth_m)
+            clear = (keep_off, p.landing_clearance_m, self.workcell.max_object_height)
+            for a, b in self.coverage.safe_intervals(plan.shape, plan.heading_from, plan.heading_to, *clear):
                 # A pass costs a landing and a rise: not worth it for a sliver of the shadow.
-                if plan.cells_within(a, b, math.radians(1.0)) >= p.min_pass_cells:
-                    yield from self._pass(plan.shape, pan_for(a), pan_for(b))
+                if plan.cells_within(a, b, math.radians(1.0)) < p.min_pass_cells:
+                    continue
+                # Backing away from either end to land must keep the raised pads off what was felt
+                # too (clear_table seed 13: backed 30 deg from a safe start, a tip's forearm swept
+                # through a can felt a moment before, at 23 cm up, and tipped it over unfelt).
+                d = math.copysign(1.0, b - a)
+                before_a = self.coverage.room_beyond(plan.shape, a, -d, *clear, BACK_OFF_RAD)
+                after_b = self.coverage.room_beyond(plan.shape, b, d, *clear, BACK_OFF_RAD)
+                room = (pan_for(before_a), pan_for(after_b))
+                yield from self._pass(plan.shape, pan_for(a), pan_for(b), room=room)
         if self._shape is not None:
             self._label = "done"
             yield from self._rise()
 
-    def _pass(self, shape: ArmShape, a: float, b: float, outside_ends: bool = False) -> Iterator[Step]:
+    def _pass(
+        self,
+        shape: ArmShape,
+        a: float,
+        b: float,
+        outside_ends: bool = False,
+        room: tuple[float, float] | None = None,
+    ) -> Iterator[Step]:
         """Sweep the stretch from pan a to pan b, hopping past every object met and feeling its far side.
 
         A stack of stretches still to sweep: (from, to, whether the arm is already low at from).
@@ -273,18 +284,21 @@ class SweepTable(py_trees.behaviour.Behaviour):
         first, the stretch between is split at its middle and swept both ways. Where no landing
         beyond is free, the arm lands at `to` and sweeps back instead. `outside_ends`: a and b lie
         outside the region (a cane arc), so landing there needs no check against what was felt.
+        `room`: how far the arm may back away beyond a and beyond b to land (pans); else 40 deg.
         """
         min_stretch = math.radians(2.0)
         # Start on free ground: back away from the stretch if known objects lie under the start;
         # where they lie under every start before it, from its other end (seed 149's bottle hid
         # in a sliver whose near end lay behind a box).
-        for first, last in ((a, b), (b, a)):
+        if room is None:
+            room = (a - math.copysign(BACK_OFF_RAD, b - a), b + math.copysign(BACK_OFF_RAD, b - a))
+        for first, last, limit in ((a, b, room[0]), (b, a, room[1])):
             direction = math.copysign(1.0, last - first)
             landed = yield from self._land(
                 shape,
                 first,
                 -direction,
-                first - direction * math.radians(40.0),
+                limit,
                 check=not outside_ends,
                 seek_free=FREE_SEEK_RAD,
             )
@@ -342,7 +356,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         occupied = self._occupied()
         tallest = self.workcell.max_object_height
         if check and seek_free > 0.0:
-            for k in range(int(seek_free / step) + 1):
+            for k in range(int(min(seek_free, abs(limit - pan)) / step) + 1):
                 candidate = pan + direction * k * step
                 if self.coverage.landing_free(shape, candidate, tallest, LANDING_REACH_M):
                     pan = candidate

@@ -186,3 +186,27 @@ def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_pat
         assert not report["toppled"] and report["max_moved_m"] < 0.01
     finally:
         episode.client.disconnect()
+
+
+def test_a_pass_backs_away_to_land_only_as_far_as_its_raised_pads_stay_off_what_was_felt():
+    """Clear_table seed 13: a tip pass's start was clear, but to land it backed 30 deg away,
+    and its forearm, 23 cm up, swept through a 25 cm can felt a moment before: the can tipped
+    over unfelt. The room to back away ends where the raised pads would come near the can."""
+    wc = workcell(scenario_stub())
+    params = SweepParams()
+    cov = CoverageMap(wc, params)
+    tip = ArmShape("tip", 0.98, params.tip_wrist_z)
+    can = np.array([[0.82 + dx, dy, 0.25] for dx in (-0.03, 0.0, 0.03) for dy in (-0.03, 0.0, 0.03)])
+    clear = (can, params.landing_clearance_m, wc.max_object_height)
+    back = math.radians(40.0)
+    # the raised pads would cross the can between the two safe stretches
+    (_, a1), (b0, _) = cov.safe_intervals(tip, -1.0, 1.0, *clear)
+    assert b0 - a1 > math.radians(5.0)
+    for start in np.linspace(a1 - math.radians(30.0), a1, 7):
+        room = cov.room_beyond(tip, start, 1.0, *clear, back)
+        assert start <= room <= a1 + 1e-9  # towards the can: never into it
+    for start in np.linspace(b0, b0 + math.radians(30.0), 7):
+        room = cov.room_beyond(tip, start, -1.0, *clear, back)
+        assert b0 - 1e-9 <= room <= start
+    assert cov.room_beyond(tip, a1, 1.0, *clear, back) == a1  # right beside it: no room at all
+    assert cov.room_beyond(tip, a1, -1.0, *clear, back) == pytest.approx(a1 - back)  # away: all of it

@@ -16,6 +16,7 @@ from tasks.episode import workcell
 from tests.explore_setup import Put, blackboard, run_until_done, scenario, started, with_tree
 
 CAN = "{name: can, shape: cylinder, radius: 0.035, height: 0.2, mass: 0.3}"
+BOTTLE = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.15}"
 
 
 def test_object_in_front_of_the_forearm_is_felt_where_it_stands(tmp_path):
@@ -180,6 +181,42 @@ def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_pat
         felt = [c for c in blackboard("/t/contacts") if c.source == "sweep"]
         gaps = [
             np.abs(np.linalg.norm(c.candidate_points()[:, :2] - centre, axis=1) - 0.035).min() for c in felt
+        ]
+        assert felt and min(gaps) < 0.01, gaps
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01
+    finally:
+        episode.client.disconnect()
+
+
+def test_a_sliver_of_twenty_possible_centres_is_still_swept(tmp_path):
+    """Explore seed 149: the bottle stood in a 21-cell sliver of the coverage map that a tip
+    pass did not think worth its landing (30 cells were asked). A cell is a possible centre:
+    12 are asked now, and the bottle in such a sliver is felt without moving it."""
+    scn = scenario(tmp_path, [BOTTLE], region=(0.6, 0.9, -0.15, 0.15), budget=60)
+    episode = started(scn)
+    try:
+        bottle = episode.judge.world.objects[0]
+        centre = np.array(bottle.initial_position[:2])
+        r, phi = float(np.hypot(*centre)), math.atan2(centre[1], centre[0])
+        wc = workcell(scn)
+        params = SweepParams(tip_reaches=(round(r, 3),))
+        coverage = CoverageMap(wc, params)
+        coverage.covered[:] = True
+        sliver = (np.abs(coverage.r - r) < 0.015) & (np.abs(coverage.phi - phi) * r < 0.035)
+        coverage.covered[sliver] = False
+        assert params.min_pass_cells <= int(sliver.sum()) < 30
+        sweep = SweepTable("Tips", wc, params, "/t/contacts", coverage_key="/t/coverage", phase="tips")
+        with_tree(
+            episode,
+            py_trees.composites.Sequence(
+                "Sliver", memory=True, children=[CalibrateSkin(), Put("/t/coverage", coverage), sweep]
+            ),
+        )
+        assert run_until_done(episode, 60) == py_trees.common.Status.SUCCESS
+        felt = [c for c in blackboard("/t/contacts") if c.source == "sweep"]
+        gaps = [
+            np.abs(np.linalg.norm(c.candidate_points()[:, :2] - centre, axis=1) - 0.03).min() for c in felt
         ]
         assert felt and min(gaps) < 0.01, gaps
         report = episode.judge.evaluate()["objects"][0]

@@ -128,6 +128,12 @@ class Grip:
     lifted_m: float = 0.0
     """How far the object has been lifted from where it stood (the lift check's)."""
 
+    def still_held(self, snap: Snapshot, touch_n: float) -> bool:
+        """Haptic: a finger pad feels the object; blind: the fingers have not closed on nothing."""
+        if self.haptic:
+            return float(finger_forces(snap.taxels, self.rest).max()) >= touch_n
+        return snap.gripper_width >= 0.004
+
 
 def mean_force(samples: list[np.ndarray]) -> np.ndarray:
     """Mean of wrist force readings: the F/T noise averaged out."""
@@ -248,7 +254,11 @@ class _GraspBehaviour(RobotProcedure):
         if grip is None or not grip.holding:
             return
         grip.holding = False
-        if grip.grasp_tcp is not None and grip.lifted_m > 0.0 and self.tcp()[2] > grip.grasp_tcp[2]:
+        lifted = grip.grasp_tcp is not None and grip.lifted_m > 0.0 and self.tcp()[2] > grip.grasp_tcp[2]
+        # Nothing left in the fingers (dropped on the way): nothing to set down, and lowering
+        # the bare fingers onto whatever lies below is a rigid landing (fragile seed 24: 484 N
+        # on a box that had fallen into the bin).
+        if lifted and grip.still_held(self.snap, self.params.touch_n):
             yield from self._set_down(grip)
         yield from self.gripper(self.snap.gripper_width + 0.02, GRIP_FORCE_FLOOR, 0.16)
         grip.lifted_m = 0.0

@@ -161,19 +161,18 @@ class CarryToBin(_PlaceBehaviour):
                 raise StepFailedError(f"touched on the way: {motion.reason}")
             self.log.note(self.snap.time, "carry resumed after a blip", reason=motion.reason)
         grip: Grip = self.bb.grip
-        if not self._still_held():
+        if not grip.still_held(self.snap, self.params.touch_n):
+            # It may have fallen into the slot below: the next object goes to another one, not
+            # onto it (fragile seed 24: a glass released onto a dropped box stood above the walls).
+            self.bb.placed = index + 1
             raise StepFailedError(
                 "dropped on the way: " + ("the pads feel nothing" if grip.haptic else "the fingers closed")
             )
         self.feedback_message = f"above bin slot {index}"
 
     def _still_held(self) -> bool:
-        """Haptic: a finger pad feels the object; blind: the fingers have not closed on nothing."""
-        snap = self.snap
         grip: Grip = self.bb.grip
-        if grip.haptic:
-            return float(finger_forces(snap.taxels, grip.rest).max()) >= self.params.touch_n
-        return snap.gripper_width >= 0.004
+        return grip.still_held(self.snap, self.params.touch_n)
 
 
 def _raise_dips(path: np.ndarray, min_tcp_z: float, base: np.ndarray) -> np.ndarray:

@@ -7,11 +7,12 @@ from pathlib import Path
 import py_trees
 from py_trees.common import Status
 
-from skills.grasp import grasp_sequence
+from skills.grasp import _GraspBehaviour, grasp_sequence
 from skills.grasp_plan import GraspParams
 from skills.place import PlaceParams, bin_slot, place_sequence
 from skills.verify import VerifyGrasp
 from skills.workcell import Workcell
+from tasks.episode import workcell
 from tests.skills.test_grasp import CAN, one_object_scenario, run_skills
 
 
@@ -87,8 +88,6 @@ def test_a_carry_stopped_by_a_pad_blip_carries_on(tmp_path: Path) -> None:
 
 
 def test_an_object_in_the_bin_is_no_obstacle_any_more(tmp_path: Path) -> None:
-    from skills.grasp import _GraspBehaviour
-
     seen: dict = {}
 
     class Obstacles(_GraspBehaviour):
@@ -107,3 +106,52 @@ def test_an_object_in_the_bin_is_no_obstacle_any_more(tmp_path: Path) -> None:
     out = run_skills(one_object_scenario(tmp_path, CAN), make)
     assert out.status == Status.SUCCESS, out.reason
     assert seen == {"before": ["can"], "after": []}
+
+
+class _LetGo(_GraspBehaviour):
+    """What a retry does first: let go of the last grip (and note the slots taken by then)."""
+
+    def __init__(self, name: str, cell: Workcell, params: GraspParams, state: dict) -> None:
+        super().__init__(name, cell, params)
+        self.state = state
+
+    def steps(self):
+        self.state["ran"] = self.name
+        yield from self.let_go_of_last_grip()
+        self.state["placed"] = py_trees.blackboard.Blackboard.storage.get("/grasp/placed")
+
+
+def test_an_object_dropped_on_the_way_takes_its_slot_and_is_not_set_down(tmp_path: Path) -> None:
+    """Fragile seed 24: a box slipped out on the way and fell into the slot it was carried to;
+    the next object, a glass, was released onto it, above the walls, and the bare fingers were
+    lowered onto the box at 484 N. A drop now takes the slot, and empty fingers are not lowered."""
+    state: dict = {}
+
+    def drop_during_the_carry(episode) -> None:
+        skin = episode.robot.skin
+        real = skin._sample
+
+        def sample():
+            carry = next((b for b in episode.tree.root.iterate() if b.name == "Carry To Bin"), None)
+            if "dropped" not in state and carry is not None and carry.status == Status.RUNNING:
+                state.setdefault("since", episode.robot.time)
+                if episode.robot.time - state["since"] > 2.5:  # lifted, on the way
+                    can = episode.judge.world.objects[0]
+                    x, y = bin_slot(workcell(episode.scenario), 0, PlaceParams())
+                    episode.client.resetBasePositionAndOrientation(can.body, (x, y, 0.12), (0, 0, 0, 1))
+                    state["dropped"] = episode.robot.time
+            return real()
+
+        skin._sample = sample
+
+    def make(cell):
+        tree = _pick_and_place(cell)
+        after = _LetGo("Let Go", cell, GraspParams(), state)
+        return py_trees.composites.Selector("Or Let Go", memory=True, children=[tree, after])
+
+    out = run_skills(one_object_scenario(tmp_path, CAN), make, setup=drop_during_the_carry, max_s=60.0)
+    assert "dropped" in state, state
+    assert state["placed"] == 1  # slot 0 is taken
+    assert state.get("ran") == "Let Go"  # the retry's first step ran ...
+    assert not any(e["event"].startswith("set down") for e in out.events)  # ... and lowered nothing
+    assert out.verdict["objects"][0]["in_bin"]

@@ -19,11 +19,14 @@ from skills.localize.outline import (
 )
 from skills.localize.steps import (
     ALL_PADS,
+    BLIP_RETRIES,
     BODY_ABOVE_TCP,
+    HOLD_S,
     TAXEL_DELAY_S,
     TIP_BELOW_TCP,
     TOP_DELAY_S,
     _Grip,
+    _Hold,
     _Result,
     _Stage,
     _Step,
@@ -254,7 +257,10 @@ class FingerProbes:
         z_max = self.workcell.table_height + self.workcell.max_object_height + 0.01
         guard = GuardSpec(ALL_PADS, wrench_force_n=self.params.wrench_force_n)
         assert self._robot is not None
-        for z, speed, what, taxels in self._top_stages(z_max, z_lowest):
+        blips = 0
+        stages = list(self._top_stages(z_max, z_lowest))
+        while stages:
+            z, speed, what, taxels = stages.pop(0)
             if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
                 continue
             yield from self._line_to(np.array([*centre, z]), speed, what, guard, taxel_n=taxels)
@@ -268,8 +274,25 @@ class FingerProbes:
             if what != "top" or not felt:  # a finger or the arm met something: no top here
                 yield from self._rise(z_max + TIP_BELOW_TCP)
                 return None
+            # Stopped by pad 10's reading alone: held still, a top keeps pressing it; one sample
+            # of noise over the threshold (explore seed 115's +3 Pa) is gone, and the way down
+            # goes on.
+            pad_only = result.reason.startswith("pad 10") and blips < BLIP_RETRIES
+            if pad_only and not (yield from self._bottom_still_pressed()):
+                blips += 1
+                stages.insert(0, (z, speed, what, taxels))
+                continue
             return float(self._tcp(result.snap)[2, 3]) + BODY_ABOVE_TCP + result.speed * TOP_DELAY_S
         return None
+
+    def _bottom_still_pressed(self) -> Iterator[_Step]:
+        """Whether pad 10, stopped by its reading, still feels what stopped it once held still
+        for a few of its samples (a real top stays pressed; a blip of noise has passed)."""
+        assert self._robot is not None
+        yield _Hold("hold", HOLD_S)
+        snap = self._robot.sense()
+        calibration = self.bb.get("calibration") if self.bb.exists("calibration") else None
+        return calibration is None or 10 in set(int(x) for x in calibration.touched(snap.pad_pressure))
 
     def _top_stages(self, highest: float, z_lowest: float) -> tuple[_Stage, ...]:
         """The open gripper's way down onto a top no higher than `highest`: (TCP z, speed, what,

@@ -17,6 +17,7 @@ from skills.localize.outline import (
 )
 from skills.localize.steps import (
     ALL_PADS,
+    BLIP_RETRIES,
     BODY_ABOVE_TCP,
     HOLD_S,
     PRESS_M,
@@ -118,6 +119,7 @@ class FromAbove:
         something below the tallest top, where the bottom may land instead. No guard stops a
         rigid finger end gently (the arm's stiffness: 365, 118 and 65 N on a can's top at 3, 1
         and 0.5 cm/s, in the first physics step), so the next landing puts the soft bottom there.
+        A pad 10 reading that pressing does not bear out was a blip: the way down goes on.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -129,40 +131,45 @@ class FromAbove:
         lowest = z0 + max(least, p.min_top_m) - 0.01
         guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
         assert self._robot is not None
-        result = None
-        for z, speed, what, taxels in self._top_stages(highest, lowest - BODY_ABOVE_TCP):
-            if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
-                continue
-            yield from self._line_to(np.array([*point, z]), speed, what, guard, taxel_n=taxels)
-            result = self._result
-            assert result is not None
-            if result.touched:
+        for _ in range(1 + BLIP_RETRIES):
+            result = None
+            # Stages the TCP is below already are passed: after a blip the way down goes on.
+            for z, speed, what, taxels in self._top_stages(highest, lowest - BODY_ABOVE_TCP):
+                if self._tcp(self._robot.sense())[2, 3] <= z + 1e-3:
+                    continue
+                yield from self._line_to(np.array([*point, z]), speed, what, guard, taxel_n=taxels)
+                result = self._result
+                assert result is not None
+                if result.touched:
+                    break
+            if result is None:
+                return None
+            # Above the tallest object expected (a blip, or a start), or a finger: no top here.
+            high = what != "top"
+            landed, blip = None, False
+            felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
+            if result.touched and result.reason.startswith("taxels") and what in ("descend", "top"):
+                landed = _Landed(None, self._stopped_finger(result))
+            if result.touched and felt and not high:
+                z_tcp = float(self._tcp(result.snap)[2, 3])
+                wrench, bottom = yield from self._firm_wrench()
+                tcp = self._tcp(self._robot.sense())
+                if bottom:
+                    top, depth = z_tcp + BODY_ABOVE_TCP, BOTTOM_BELOW_SENSOR
+                elif -float(wrench[2]) >= MIN_FORCE_N:  # a finger's rigid end met a top: under it
+                    top, depth = z_tcp - TIP_BELOW_TCP, FINGER_END_BELOW_SENSOR
+                else:  # nothing firm: pad 10 untouched and the wrist unloaded once pressed, its
+                    # first reading was a blip (seed 115: +3 Pa; taken for a finger on a top 13 cm
+                    # too low, the fingers came down fast onto the box standing there): on down
+                    top, blip = None, True
+                if top is not None:
+                    at = pressed_point(wrench, tcp, depth)
+                    landed = _Landed(top, point if at is None else at, wrench)
+            if not blip:
                 break
-        if result is None:
-            return None
-        # Above the tallest object expected (a blip, or a start), or a finger: no top here.
-        high = what != "top"
-        landed = None
-        felt = result.reason.startswith("wrench") or result.reason.startswith("pad 10")
-        if result.touched and result.reason.startswith("taxels") and what in ("descend", "top"):
-            landed = _Landed(None, self._stopped_finger(result))
         if result.touched and felt and not high:
-            z_tcp = float(self._tcp(result.snap)[2, 3])
-            wrench, bottom = yield from self._firm_wrench()
-            tcp = self._tcp(self._robot.sense())
-            if bottom:
-                top, depth = z_tcp + BODY_ABOVE_TCP, BOTTOM_BELOW_SENSOR
-            elif -float(wrench[2]) >= MIN_FORCE_N:  # a finger's rigid end met a top: under it
-                top, depth = z_tcp - TIP_BELOW_TCP, FINGER_END_BELOW_SENSOR
-            else:  # nothing firm: pad 10 untouched and the wrist unloaded once pressed, its
-                # first reading was a blip (seed 115: +3 Pa; taken for a finger on a top 13 cm
-                # too low, the fingers came down fast onto the box standing there)
-                top = None
-            if top is not None:
-                at = pressed_point(wrench, tcp, depth)
-                landed = _Landed(top, point if at is None else at, wrench)
             # Off the top first: a guard started while pressing lets the rise go.
-            up = tcp[:3, 3] + np.array([0.0, 0.0, 0.02 + PRESS_M])
+            up = self._tcp(self._robot.sense())[:3, 3] + np.array([0.0, 0.0, 0.02 + PRESS_M])
             yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)
         self.feedback_message = f"top: {result.reason or 'nothing'}"
         return landed

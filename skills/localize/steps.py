@@ -32,6 +32,7 @@ PRESS_M = 0.006  # pad 10 pressed at most this much further onto a top, for a fi
 PRESS_N = 3.0  # ... until the wrench grew by this much (a glass takes 15 N)
 PRESS_SPEED_M_S = 0.01
 HOLD_S = 0.15  # the wrench averaged this long, still (9 control periods)
+BLIP_RETRIES = 1  # a pad 10 reading that holding or pressing does not bear out: on down, once
 
 
 @dataclass

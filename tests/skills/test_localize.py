@@ -180,6 +180,35 @@ def test_a_top_felt_at_the_bottoms_edge_leads_the_fingers_over_the_object(tmp_pa
         assert not report["toppled"] and report["max_moved_m"] < 0.01, report
 
 
+def test_a_blip_of_the_grippers_bottom_on_the_way_down_to_a_top_does_not_stop_it(tmp_path):
+    """One sample of pad 10 8 Pa high, 10 cm above a box's top, nothing pressing it (explore
+    seed 115 had such a +3 Pa blip). Taken for the top, it set the box 31 cm tall and its
+    outline 3 cm off. Held still, a top keeps pressing pad 10 and a blip is gone: the way
+    down goes on, and the top is the box's own."""
+    with _probing(tmp_path, BOX) as (episode, box, centre, localize):
+        skin, real, bumped = episode.robot.skin, episode.robot.skin._sample, []
+
+        def sample():
+            reading = real()
+            step = localize._step  # the slow way down, pad 10 still 10 cm above the box's top
+            if bumped or step is None or getattr(step, "what", "") != "top":
+                return reading
+            bumped.append(episode.robot.time)
+            blip = reading.copy()
+            blip[10] += 8.0
+            blip.setflags(write=False)
+            return blip
+
+        skin._sample = sample
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        assert bumped, "the descent onto the top never ran"
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+        assert found.localized and math.dist(found.position, centre) < 0.01
+        assert found.height == pytest.approx(box.height, abs=0.01)
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01
+
+
 def test_the_gripper_lands_on_a_glass_top_gently_and_measures_its_height(tmp_path):
     with _probing(tmp_path, GLASS) as (episode, glass, _, localize):
         landed = []

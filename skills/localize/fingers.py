@@ -34,7 +34,7 @@ from skills.localize.steps import (
 from skills.motion.poses import down_pose
 from skills.probe import FootprintFit, Support, Touch, fit_footprint, taxel_offset
 from skills.probe_guards import window_load
-from skills.top_press import pressed_side
+from skills.top_press import MIN_FORCE_N, pressed_side
 
 
 class FingerProbes:
@@ -274,10 +274,11 @@ class FingerProbes:
             if what != "top" or not felt:  # a finger or the arm met something: no top here
                 yield from self._rise(z_max + TIP_BELOW_TCP)
                 return None
-            # Stopped by pad 10's reading alone: held still, a top keeps pressing it; one sample
-            # of noise over the threshold (explore seed 115's +3 Pa) is gone, and the way down
-            # goes on.
-            pad_only = result.reason.startswith("pad 10") and blips < BLIP_RETRIES
+            # Stopped by pad 10's reading with the wrist unloaded: held still, a top keeps
+            # pressing pad 10; one sample of noise over the threshold (explore seed 115's +3 Pa)
+            # is gone, and the way down goes on.
+            unloaded = -float(result.snap.wrench[2]) < MIN_FORCE_N
+            pad_only = result.reason.startswith("pad 10") and unloaded and blips < BLIP_RETRIES
             if pad_only and not (yield from self._bottom_still_pressed()):
                 blips += 1
                 stages.insert(0, (z, speed, what, taxels))

@@ -162,9 +162,10 @@ class CarryToBin(_PlaceBehaviour):
             self.log.note(self.snap.time, "carry resumed after a blip", reason=motion.reason)
         grip: Grip = self.bb.grip
         if not grip.still_held(self.snap, self.params.touch_n):
-            # It may have fallen into the slot below: the next object goes to another one, not
-            # onto it (fragile seed 24: a glass released onto a dropped box stood above the walls).
-            self.bb.placed = index + 1
+            # Where it fell is not known: into the slot below (fragile seed 24's box, and the glass
+            # was then released onto it) or back onto the table (fragile seed 23's can, retried).
+            # Taking the slot sent seed 23's retry round to slot 0, onto the glass: with 3 slots
+            # the next object keeps this one.
             raise StepFailedError(
                 "dropped on the way: " + ("the pads feel nothing" if grip.haptic else "the fingers closed")
             )

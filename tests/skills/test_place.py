@@ -109,7 +109,7 @@ def test_an_object_in_the_bin_is_no_obstacle_any_more(tmp_path: Path) -> None:
 
 
 class _LetGo(_GraspBehaviour):
-    """What a retry does first: let go of the last grip (and note the slots taken by then)."""
+    """What a retry does first: let go of the last grip."""
 
     def __init__(self, name: str, cell: Workcell, params: GraspParams, state: dict) -> None:
         super().__init__(name, cell, params)
@@ -118,13 +118,12 @@ class _LetGo(_GraspBehaviour):
     def steps(self):
         self.state["ran"] = self.name
         yield from self.let_go_of_last_grip()
-        self.state["placed"] = py_trees.blackboard.Blackboard.storage.get("/grasp/placed")
 
 
-def test_an_object_dropped_on_the_way_takes_its_slot_and_is_not_set_down(tmp_path: Path) -> None:
-    """Fragile seed 24: a box slipped out on the way and fell into the slot it was carried to;
-    the next object, a glass, was released onto it, above the walls, and the bare fingers were
-    lowered onto the box at 484 N. A drop now takes the slot, and empty fingers are not lowered."""
+def test_after_an_object_dropped_on_the_way_the_empty_fingers_are_not_set_down(tmp_path: Path) -> None:
+    """Fragile seed 24: a box slipped out on the way and fell into the slot it was carried to,
+    and the retry's first step lowered the bare fingers onto it at 484 N. Empty fingers are
+    not lowered now."""
     state: dict = {}
 
     def drop_during_the_carry(episode) -> None:
@@ -151,7 +150,6 @@ def test_an_object_dropped_on_the_way_takes_its_slot_and_is_not_set_down(tmp_pat
 
     out = run_skills(one_object_scenario(tmp_path, CAN), make, setup=drop_during_the_carry, max_s=60.0)
     assert "dropped" in state, state
-    assert state["placed"] == 1  # slot 0 is taken
     assert state.get("ran") == "Let Go"  # the retry's first step ran ...
     assert not any(e["event"].startswith("set down") for e in out.events)  # ... and lowered nothing
     assert out.verdict["objects"][0]["in_bin"]

@@ -162,10 +162,9 @@ class CarryToBin(_PlaceBehaviour):
             self.log.note(self.snap.time, "carry resumed after a blip", reason=motion.reason)
         grip: Grip = self.bb.grip
         if not grip.still_held(self.snap, self.params.touch_n):
-            # Where it fell is not known: into the slot below (fragile seed 24's box, and the glass
-            # was then released onto it) or back onto the table (fragile seed 23's can, retried).
-            # Taking the slot sent seed 23's retry round to slot 0, onto the glass: with 3 slots
-            # the next object keeps this one.
+            # Where it fell is not known (into the slot below, or back onto the table): the slot
+            # stays free. Taken, with 3 slots, fragile seed 23's retried can went round to slot 0,
+            # onto the glass.
             raise StepFailedError(
                 "dropped on the way: " + ("the pads feel nothing" if grip.haptic else "the fingers closed")
             )

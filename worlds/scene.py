@@ -62,7 +62,7 @@ nothing near it. 1 mm is 3 % of what tips a 6 cm wide can, and damps the rim rol
 SLEEP_THRESHOLD = 0.001
 """Speed (m/s, rad/s) below which a resting object may fall asleep, after Bullet's 2 s. A
 sleeping object is tested against nothing that sleeps or stands still (the table), which doubles
-the physics' speed (bench/sim_speed.py: 35x to 70x CPU); anything that touches it wakes it.
+the physics' speed (bench/sim_speed.py's bare physics: 35x to 72x CPU); anything that touches it wakes it.
 Bullet's own threshold, 0.8 m/s, could freeze a slowly tipping object; at 1 mm/s anything that
 visibly moves stays awake."""
 

@@ -10,6 +10,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from robots import model as rm
+from robots.snapshot import Snapshot
 from skills.guards import GuardSpec
 from skills.hypothesis import UNSURE_CONFIDENCE, Hypothesis
 from skills.localize.outline import (
@@ -291,7 +292,10 @@ class FingerProbes:
         for a few of its samples (a real top stays pressed; a blip of noise has passed)."""
         assert self._robot is not None
         yield _Hold("hold", HOLD_S)
-        snap = self._robot.sense()
+        return self._bottom_pressed(self._robot.sense())
+
+    def _bottom_pressed(self, snap: Snapshot) -> bool:
+        """Whether pad 10, the gripper's soft bottom, reads over its calibrated threshold."""
         calibration = self.bb.get("calibration") if self.bb.exists("calibration") else None
         return calibration is None or 10 in set(int(x) for x in calibration.touched(snap.pad_pressure))
 

@@ -196,6 +196,4 @@ class FromAbove:
             )
         yield _Hold("hold", HOLD_S)
         snap = self._robot.sense()
-        calibration = self.bb.get("calibration") if self.bb.exists("calibration") else None
-        bottom = calibration is None or 10 in set(int(x) for x in calibration.touched(snap.pad_pressure))
-        return (np.mean(self._held, axis=0) if self._held else snap.wrench), bottom
+        return (np.mean(self._held, axis=0) if self._held else snap.wrench), self._bottom_pressed(snap)

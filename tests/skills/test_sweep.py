@@ -136,6 +136,21 @@ def test_a_tip_shape_puts_the_wrist_where_asked_elbow_up_and_the_tool_up():
     assert solved >= 40
 
 
+def _sweeps_and_feels_unmoved(episode, children: list, centre: np.ndarray, radius: float) -> None:
+    """Calibrate, run `children` (the set-up and a sweep writing /t/contacts) to success; the
+    sweep felt the round object of `radius` at `centre` on its outline (within 1 cm), and it
+    neither toppled nor moved 1 cm."""
+    with_tree(
+        episode, py_trees.composites.Sequence("Shadow", memory=True, children=[CalibrateSkin(), *children])
+    )
+    assert run_until_done(episode, 60) == py_trees.common.Status.SUCCESS
+    felt = [c for c in blackboard("/t/contacts") if c.source == "sweep"]
+    gaps = [np.abs(np.linalg.norm(c.candidate_points()[:, :2] - centre, axis=1) - radius).min() for c in felt]
+    assert felt and min(gaps) < 0.01, gaps
+    report = episode.judge.evaluate()["objects"][0]
+    assert not report["toppled"] and report["max_moved_m"] < 0.01
+
+
 def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_path):
     """Explore seed 149: known objects stood under every landing before a shadow's near end, so
     its pass was dropped and the bottle in it never felt. The pass now starts from the far end."""
@@ -169,22 +184,9 @@ def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_pat
             phase="tips",
             hypotheses_key="/t/known",
         )
-        with_tree(
-            episode,
-            py_trees.composites.Sequence(
-                "Shadow",
-                memory=True,
-                children=[CalibrateSkin(), Put("/t/coverage", coverage), Put("/t/known", known), sweep],
-            ),
+        _sweeps_and_feels_unmoved(
+            episode, [Put("/t/coverage", coverage), Put("/t/known", known), sweep], centre, 0.035
         )
-        assert run_until_done(episode, 60) == py_trees.common.Status.SUCCESS
-        felt = [c for c in blackboard("/t/contacts") if c.source == "sweep"]
-        gaps = [
-            np.abs(np.linalg.norm(c.candidate_points()[:, :2] - centre, axis=1) - 0.035).min() for c in felt
-        ]
-        assert felt and min(gaps) < 0.01, gaps
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01
     finally:
         episode.client.disconnect()
 
@@ -207,20 +209,7 @@ def test_a_sliver_of_twenty_possible_centres_is_still_swept(tmp_path):
         coverage.covered[sliver] = False
         assert params.min_pass_cells <= int(sliver.sum()) < 30
         sweep = SweepTable("Tips", wc, params, "/t/contacts", coverage_key="/t/coverage", phase="tips")
-        with_tree(
-            episode,
-            py_trees.composites.Sequence(
-                "Sliver", memory=True, children=[CalibrateSkin(), Put("/t/coverage", coverage), sweep]
-            ),
-        )
-        assert run_until_done(episode, 60) == py_trees.common.Status.SUCCESS
-        felt = [c for c in blackboard("/t/contacts") if c.source == "sweep"]
-        gaps = [
-            np.abs(np.linalg.norm(c.candidate_points()[:, :2] - centre, axis=1) - 0.03).min() for c in felt
-        ]
-        assert felt and min(gaps) < 0.01, gaps
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01
+        _sweeps_and_feels_unmoved(episode, [Put("/t/coverage", coverage), sweep], centre, 0.03)
     finally:
         episode.client.disconnect()
 

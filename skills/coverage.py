@@ -78,7 +78,9 @@ class CoverageMap:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Per cell (all, or those indexed) and disc: whether the disc's ring reaches the cell's
         radius, and the angular half-span."""
-        fp = self._footprint(shape, strict)
+        return self._ring(self._footprint(shape, strict), cells)
+
+    def _ring(self, fp, cells: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         r = (self.r if cells is None else self.r[cells])[:, None]
         rho, w = fp.rho[None, :], fp.width[None, :]
         ok = np.abs(r - rho) <= w
@@ -104,14 +106,18 @@ class CoverageMap:
             fp = self._footprint(shape, strict)
             if len(fp.rho) == 0:
                 return 0
-            lo, hi = sorted((heading(pan_a), heading(pan_b)))
             cells = np.flatnonzero(~(self.free if strict else self.covered))
-            ok, half = self._reach(shape, strict, cells)
-            rel = np.remainder(self.phi[cells, None] - fp.phi[None, :] - lo + math.pi, math.tau) - math.pi
             hit = np.zeros(len(self.x), dtype=bool)
-            hit[cells] = (ok & (rel >= -half) & (rel <= (hi - lo) + half)).any(axis=1)
+            hit[cells] = self._swept(fp, cells, heading(pan_a), heading(pan_b))
             new += self._mark(hit, strict)
         return new
+
+    def _swept(self, fp, cells: np.ndarray, heading_a: float, heading_b: float) -> np.ndarray:
+        """Per cell (indexed): whether a disc of fp passes over it while the heading turns a..b."""
+        lo, hi = sorted((heading_a, heading_b))
+        ok, half = self._ring(fp, cells)
+        rel = np.remainder(self.phi[cells, None] - fp.phi[None, :] - lo + math.pi, math.tau) - math.pi
+        return (ok & (rel >= -half) & (rel <= (hi - lo) + half)).any(axis=1)
 
     def mark_reaches(self, shapes: list[ArmShape], pan: float) -> int:
         """Cover what the shapes' low discs passed over at one pan (a reach changed, the base still).
@@ -281,11 +287,22 @@ class CoverageMap:
     def fraction_covered(self) -> float:
         return float(np.mean(self.covered | self.explained)) if len(self.covered) else 1.0
 
-    def next_pass(self, shapes: list[ArmShape], arm_heading: float, by_rate: bool = False) -> PassPlan | None:
+    def next_pass(
+        self,
+        shapes: list[ArmShape],
+        arm_heading: float,
+        by_rate: bool = False,
+        tallest: float | None = None,
+        among: np.ndarray | None = None,
+    ) -> PassPlan | None:
         """The pass over the largest unexplored stretch a shape can still try, or None.
 
         `by_rate`: the most cells per second of sweeping instead (shapes of different reach
         compete: a cane pass covers every radius but its far end sweeps a longer way).
+        `tallest` (the size class's tallest top): a tip pass whose raised forearm would sweep
+        over unexplored ground that a shorter tip can still try waits for that tip's pass
+        (explore seed 149: the 0.62 m tip's forearm met an unfelt bottle 23 cm up, at 0.14 N,
+        and tipped it). `among`: only these cells (a mask) count.
         """
         best: PassPlan | None = None
         best_score = -math.inf
@@ -293,7 +310,7 @@ class CoverageMap:
             tried = self.tried.setdefault(shape.name, np.zeros(len(self.r), dtype=bool))
             ok, half = self._reach(shape)
             reachable = ok.any(axis=1)
-            todo = np.flatnonzero(self.unexplored & reachable & ~tried)
+            todo = np.flatnonzero(self.unexplored & reachable & ~tried & (True if among is None else among))
             if len(todo) < self.params.min_unexplored_cells:
                 continue
             fp = self._footprint(shape)
@@ -315,7 +332,30 @@ class CoverageMap:
                 score = plan.n_cells / self._pass_seconds(plan, fp) if by_rate else plan.n_cells
                 if score > best_score:
                     best, best_score = plan, score
+        if best is not None and tallest is not None and best.shape.kind == "tip":
+            shorter = [s for s in shapes if s.kind == "tip" and s.a < best.shape.a]
+            beneath = self.beneath_raised(best, tallest)
+            if shorter and beneath.any():
+                first = self.next_pass(shorter, arm_heading, by_rate, tallest, among=beneath)
+                if first is not None:
+                    return first
         return best
+
+    def beneath_raised(self, plan: PassPlan, tallest: float) -> np.ndarray:
+        """Unexplored cells (a mask) outside the pass's own low reach where an object of the size
+        class would meet its raised pads (bottom above the shortest top, below the tallest), high
+        up, where the lightest tip over before they press a pad past its threshold."""
+        p = self.params
+        raised = footprint(
+            plan.shape, tallest, p.object_min_half_width, self.pads, inset=False, above=p.min_object_height
+        )
+        out = np.zeros(len(self.x), dtype=bool)
+        if len(raised.rho) == 0:
+            return out
+        own = self._reach(plan.shape)[0].any(axis=1)
+        cells = np.flatnonzero(self.unexplored & ~own)
+        out[cells] = self._swept(raised, cells, plan.heading_from, plan.heading_to)
+        return out
 
     def _pass_seconds(self, plan: PassPlan, fp) -> float:
         """About how long a pass takes: its landing and rise, and its outermost pad's way."""

@@ -51,6 +51,7 @@ from skills.sweep_plan import (
 )
 from skills.workcell import Workcell
 
+PLANS_PER_PASS = 4  # a safety net: tip plans tried per pass swept
 MAX_STEPS = 600  # a safety net: no sweep needs this many motions
 RAMP_SCALE = 0.5  # slow moves still accelerate at half the arm's limits
 STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straight up
@@ -242,9 +243,16 @@ class SweepTable(py_trees.behaviour.Behaviour):
             # it left, every reach in one pass, where tips would take one pass per reach.
             shapes = [arc.shape for arc in plan_arcs(self.workcell, p)] + shapes
         assert self.coverage is not None
-        for k in range(p.max_tip_passes if self.phase != "cane" else 0):
+        # A plan whose every stretch is too short or unsafe costs nothing: only the passes swept count.
+        swept = 0
+        for k in range(PLANS_PER_PASS * p.max_tip_passes if self.phase != "cane" else 0):
+            if swept >= p.max_tip_passes:
+                break
             plan = self.coverage.next_pass(
-                shapes, heading(float(self._robot_q()[0])), by_rate=self.phase == "gaps"
+                shapes,
+                heading(float(self._robot_q()[0])),
+                by_rate=self.phase == "gaps",
+                tallest=self.workcell.max_object_height,
             )
             if plan is None:
                 break
@@ -264,6 +272,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 after_b = self.coverage.room_beyond(plan.shape, b, d, *clear, BACK_OFF_RAD)
                 room = (pan_for(before_a), pan_for(after_b))
                 yield from self._pass(plan.shape, pan_for(a), pan_for(b), room=room)
+                swept += 1
         if self._shape is not None:
             self._label = "done"
             yield from self._rise()

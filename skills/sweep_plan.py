@@ -54,7 +54,9 @@ class SweepParams(BaseModel):
     speed_m_s: float = Field(0.10, gt=0.0, le=0.5)  # at the pad's outermost point
     # (elbow height, wrist height) above the table per cane arc; arcs alternate direction.
     arcs: tuple[tuple[float, float], ...] = ((0.105, 0.095),)
-    tip_reaches: tuple[float, ...] = (0.62, 0.74, 0.86, 0.98, 1.10)  # wrist radius of the tip shapes (m)
+    # The wrist radius of the tip shapes (m). The 0.50 m tip's low pads reach the region's inner
+    # edge (0.45 m): there, in a shadow, the next tip's raised forearm would meet an object high up.
+    tip_reaches: tuple[float, ...] = (0.50, 0.62, 0.74, 0.86, 0.98, 1.10)
     tip_wrist_z: float = Field(0.085, gt=0.05)  # wrist joint height of the tip shapes (m)
     min_object_height: float = Field(0.10, gt=0.0)  # the size class: shortest object to meet (m)
     object_min_half_width: float = Field(0.02, ge=0.0)  # an object this narrow is still felt (m)

@@ -1,5 +1,6 @@
 """The table sweep: it finds what stands in front of the arm, says where it touched, stays gentle."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -236,3 +237,31 @@ def test_a_pass_backs_away_to_land_only_as_far_as_its_raised_pads_stay_off_what_
         assert b0 - 1e-9 <= room <= start
     assert cov.room_beyond(tip, a1, 1.0, *clear, back) == a1  # right beside it: no room at all
     assert cov.room_beyond(tip, a1, -1.0, *clear, back) == pytest.approx(a1 - back)  # away: all of it
+
+
+def test_a_light_bottle_inside_a_tips_forearm_reach_is_felt_by_a_shorter_tip_first(tmp_path):
+    """Explore seed 149: a 0.16 kg bottle stood unfelt 0.51 m out, in a shadow that reaches
+    further out too. The 0.62 m tip's pass, the larger, came first; its raised forearm met the
+    bottle 23 cm up at 0.14 N, below a pad's threshold, and tipped it. The shorter tip's pass
+    over the cells under that forearm now comes first and feels the bottle unmoved (without
+    it, this bottle, the lightest of the explore scenario's, falls)."""
+    light = "{name: bottle, shape: cylinder, radius: 0.026, height: 0.25, mass: 0.1}"
+    scn = scenario(tmp_path, [light], region=(0.51, 0.52, -0.005, 0.005), budget=90)
+    episode = started(scn)
+    try:
+        bottle = episode.judge.world.objects[0]
+        centre = np.array(bottle.initial_position[:2])
+        phi = math.atan2(centre[1], centre[0])
+        params = SweepParams(tip_reaches=(0.5, 0.62))
+        wc = dataclasses.replace(workcell(scn), region_x=(0.45, 0.98), region_y=(-0.38, 0.38))
+        coverage = CoverageMap(wc, params)  # explored, but for a shadow from 0.45 m to 0.66 m out
+        coverage.covered[:] = True
+        shadow = (np.abs(coverage.phi - phi) < math.radians(8)) & (coverage.r < 0.66)
+        coverage.covered[shadow] = False
+        first = coverage.next_pass(tip_shapes(params), 0.0, tallest=wc.max_object_height)
+        assert first.shape.a == 0.5
+        assert coverage.next_pass(tip_shapes(params), 0.0).shape.a == 0.62  # the larger, but for that
+        sweep = SweepTable("Tips", wc, params, "/t/contacts", coverage_key="/t/coverage", phase="tips")
+        _sweeps_and_feels_unmoved(episode, [Put("/t/coverage", coverage), sweep], centre, 0.026)
+    finally:
+        episode.client.disconnect()

@@ -136,6 +136,7 @@ def workcell(scenario: Scenario) -> Workcell:
         bin_wall=w.bin.wall,
         region_x=tuple(w.region.x),
         region_y=tuple(w.region.y),
+        max_object_height=w.region.max_height,
     )
 
 

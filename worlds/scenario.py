@@ -339,10 +339,15 @@ class TableConfig(_Model):
 
 
 class RegionConfig(_Model):
-    """Where objects may stand: x and y intervals in the world frame; it must lie on the table."""
+    """Where objects may stand: x and y intervals in the world frame; it must lie on the table.
+
+    ``max_height``: the tallest object that may stand there, the size class the robot is
+    told (the sweeps hover, and tops are felt for, below it); every object must fit it.
+    """
 
     x: Interval = (0.45, 1.0)
     y: Interval = (-0.45, 0.45)
+    max_height: Positive = 0.25
 
 
 class BinConfig(_Model):
@@ -503,6 +508,30 @@ class WorldConfig(_Model):
             if bx[0] < region.x[1] and region.x[0] < bx[1] and by[0] < region.y[1] and region.y[0] < by[1]:
                 raise PydanticCustomError("bin_in_region", "the bin overlaps the region where objects stand")
         return bin_
+
+    @field_validator("objects")
+    @classmethod
+    def _within_size_class(
+        cls, objects: list[CylinderSpec | BoxSpec | UrdfSpec], info: ValidationInfo
+    ) -> list[CylinderSpec | BoxSpec | UrdfSpec]:
+        region = info.data.get("region")
+        if region is None:
+            return objects
+        for index, obj in enumerate(objects):
+            height = obj.size[2] if isinstance(obj, BoxSpec) else getattr(obj, "height", None)
+            if height is not None and bounds(height)[1] > region.max_height + _TOLERANCE:
+                raise PydanticCustomError(
+                    "taller_than_region",
+                    "object {index} ('{name}') may be {height} m tall, above region.max_height {max}",
+                    {
+                        "index": index,
+                        "name": obj.resolved_name(index),
+                        "height": bounds(height)[1],
+                        "max": region.max_height,
+                        "at": (index, "size" if isinstance(obj, BoxSpec) else "height"),
+                    },
+                )
+        return objects
 
     @field_validator("objects")
     @classmethod
@@ -819,7 +848,8 @@ def _from_validation(
     """
     located: list[tuple[bool, float, int, str, int | None, str]] = []
     for order, error in enumerate(exc.errors()):
-        path = _data_path(error["loc"], data)
+        # A check over a list may name the item and field at fault (ctx "at"): its own line.
+        path = (*_data_path(error["loc"], data), *error.get("ctx", {}).get("at", ()))
         message = _message(error)
         if error["type"] in ("union_tag_invalid", "union_tag_not_found"):
             path = (*path, "shape")

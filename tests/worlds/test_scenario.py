@@ -110,6 +110,7 @@ def test_defaults_are_the_documented_ones(tmp_path: Path) -> None:
     assert (s.robot.fingertips.rows, s.robot.fingertips.cols) == (13, 6)
     assert s.robot.ft.force_noise_n <= 5.5 and s.robot.gripper.force_n == 40.0
     assert s.world.table.size == (1.2, 0.9) and s.world.region.x == (0.45, 1.0)
+    assert s.world.region.max_height == 0.25  # the size class: objects 10-25 cm tall
     assert s.world.objects == [] and s.skills == {} and s.variants == {}
 
 
@@ -160,6 +161,26 @@ def test_missing_field_names_the_object(tmp_path: Path) -> None:
     assert err.field == "world.objects[0].height"
     assert err.line == line_number(path, "shape: cylinder")
     assert "missing" in err.message
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ("height: 0.20", "height: [0.2, 0.27]", "world.objects[0].height"),
+        ("0.06, 0.06, 0.18", "0.06, 0.06, 0.26", "world.objects[1].size"),
+    ],
+)
+def test_an_object_taller_than_the_region_allows_names_its_line(
+    tmp_path: Path, old: str, new: str, field: str
+) -> None:
+    # The robot is told the size class (region.max_height) and hovers just above it: an
+    # object taller than that would be swept into, not over.
+    path = write(tmp_path, BASE.replace(old, new))
+    err = error_of(path)
+    assert (err.field, err.line) == (field, line_number(path, new))
+    assert "above region.max_height 0.25" in err.message
+    ok = write(tmp_path, BASE.replace(old, new) + "  region: {max_height: 0.27}\n", "ok.yaml")
+    assert load_scenario(ok).world.region.max_height == 0.27
 
 
 def test_unknown_shape_lists_the_shapes(tmp_path: Path) -> None:

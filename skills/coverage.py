@@ -342,9 +342,10 @@ class CoverageMap:
         return best
 
     def beneath_raised(self, plan: PassPlan, tallest: float) -> np.ndarray:
-        """Unexplored cells (a mask) outside the pass's own low reach where an object of the size
-        class would meet its raised pads (bottom above the shortest top, below the tallest), high
-        up, where the lightest tip over before they press a pad past its threshold."""
+        """Unexplored cells (a mask) where an object of the size class would meet the pass's
+        raised pads (bottom above the shortest top, below the tallest), high up, where the
+        lightest tip over before they press a pad past its threshold. Its own low reach too:
+        the forearm's pads lead the wrist's (seed 149's bottle stood there)."""
         p = self.params
         raised = footprint(
             plan.shape, tallest, p.object_min_half_width, self.pads, inset=False, above=p.min_object_height
@@ -352,8 +353,7 @@ class CoverageMap:
         out = np.zeros(len(self.x), dtype=bool)
         if len(raised.rho) == 0:
             return out
-        own = self._reach(plan.shape)[0].any(axis=1)
-        cells = np.flatnonzero(self.unexplored & ~own)
+        cells = np.flatnonzero(self.unexplored)
         out[cells] = self._swept(raised, cells, plan.heading_from, plan.heading_to)
         return out
 

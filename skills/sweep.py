@@ -40,6 +40,7 @@ from skills.guards import GuardSpec, make_guard
 from skills.motion.timing import JointTrajectory, time_path
 from skills.move import still_moving
 from skills.sweep_plan import (
+    TOP_BRUSH_M,
     ArmShape,
     SweepParams,
     clearance,
@@ -204,6 +205,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         inner = math.hypot(min(max(0.0, xs[0]), xs[1]), min(max(0.0, ys[0]), ys[1]))
         self._hover_radius = max(0.3, inner - 0.1)
         self._hover_height = workcell.max_object_height + self.params.hover_clearance_m
+        self._tallest = workcell.max_object_height + TOP_BRUSH_M  # pads below this may meet a top
 
     def setup(self, **kwargs) -> None:
         self._robot = kwargs["robot"]
@@ -252,14 +254,14 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 shapes,
                 heading(float(self._robot_q()[0])),
                 by_rate=self.phase == "gaps",
-                tallest=self.workcell.max_object_height,
+                tallest=self._tallest,
             )
             if plan is None:
                 break
             self.coverage.mark_tried(plan)
             self._label = f"{plan.shape.name} (pass {k})"
             keep_off = self._occupied(p.mid_clearance_depth_m)
-            clear = (keep_off, p.landing_clearance_m, self.workcell.max_object_height)
+            clear = (keep_off, p.landing_clearance_m, self._tallest)
             for a, b in self.coverage.safe_intervals(plan.shape, plan.heading_from, plan.heading_to, *clear):
                 # A pass costs a landing and a rise: not worth it for a sliver of the shadow.
                 if plan.cells_within(a, b, math.radians(1.0)) < p.min_pass_cells:
@@ -363,7 +365,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         assert self.coverage is not None
         step = math.radians(2.0)
         occupied = self._occupied()
-        tallest = self.workcell.max_object_height
+        tallest = self._tallest
         if check and seek_free > 0.0:
             for k in range(int(min(seek_free, abs(limit - pan)) / step) + 1):
                 candidate = pan + direction * k * step

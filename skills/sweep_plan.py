@@ -97,6 +97,11 @@ class SweepParams(BaseModel):
     ee_move_speed_m_s: float = Field(0.5, gt=0.0)  # above everything expected
 
 
+# A footprint keeps the pads whose bottom is 1 cm below the height it is asked for; asked for the
+# tallest top plus this, it keeps every pad that may brush the tallest object's rim.
+TOP_BRUSH_M = 0.02
+
+
 def heading(pan: float) -> float:
     """The world direction the arm points in for a base angle (the UR arm extends along -x at 0)."""
     return pan - math.pi

@@ -31,7 +31,7 @@ from skills.localize.steps import (
     _Step,
 )
 from skills.probe import Support
-from skills.sweep_plan import ArmShape, footprint, heading, hover_shape, pan_for
+from skills.sweep_plan import TOP_BRUSH_M, ArmShape, footprint, heading, hover_shape, pan_for
 
 
 class CaneTipProbes:
@@ -245,7 +245,9 @@ class CaneTipProbes:
         coverage = self.bb.get("coverage")
         if coverage is None:
             return False
-        fp = footprint(shape, self.workcell.max_object_height, 0.0, tuple(range(11)), inset=False)
+        fp = footprint(
+            shape, self.workcell.max_object_height + TOP_BRUSH_M, 0.0, tuple(range(11)), inset=False
+        )
         # Covered: an object standing there would have been felt (the hypotheses are checked apart).
         # Only a cell neither covered nor explained can spoil it.
         unknown = np.flatnonzero(~(coverage.covered | coverage.explained))

@@ -12,7 +12,7 @@ from skills.contact import estimate_contact, pad_motion
 from skills.coverage import CoverageMap
 from skills.hypothesis import Hypothesis
 from skills.sweep import SweepTable
-from skills.sweep_plan import ArmShape, SweepParams, footprint, heading, pan_for, tip_shapes
+from skills.sweep_plan import TOP_BRUSH_M, ArmShape, SweepParams, footprint, heading, pan_for, tip_shapes
 from tasks.episode import workcell
 from tests.explore_setup import Put, blackboard, run_until_done, scenario, started, with_tree
 
@@ -258,7 +258,7 @@ def test_a_light_bottle_inside_a_tips_forearm_reach_is_felt_by_a_shorter_tip_fir
         coverage.covered[:] = True
         shadow = (np.abs(coverage.phi - phi) < math.radians(8)) & (coverage.r < 0.66)
         coverage.covered[shadow] = False
-        first = coverage.next_pass(tip_shapes(params), 0.0, tallest=wc.max_object_height)
+        first = coverage.next_pass(tip_shapes(params), 0.0, tallest=wc.max_object_height + TOP_BRUSH_M)
         assert first.shape.a == 0.5
         assert coverage.next_pass(tip_shapes(params), 0.0).shape.a == 0.62  # the larger, but for that
         sweep = SweepTable("Tips", wc, params, "/t/contacts", coverage_key="/t/coverage", phase="tips")

@@ -81,6 +81,7 @@ class CoverageMap:
         return self._ring(self._footprint(shape, strict), cells)
 
     def _ring(self, fp, cells: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """`_reach` for any footprint (a shape's low discs, or its raised ones)."""
         r = (self.r if cells is None else self.r[cells])[:, None]
         rho, w = fp.rho[None, :], fp.width[None, :]
         ok = np.abs(r - rho) <= w

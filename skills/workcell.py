@@ -18,4 +18,4 @@ class Workcell:
     bin_wall: float
     region_x: tuple[float, float]
     region_y: tuple[float, float]
-    max_object_height: float = 0.3  # the size class the robot is told to expect
+    max_object_height: float = 0.3  # the size class the robot is told (a scenario's region.max_height)

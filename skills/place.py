@@ -161,7 +161,7 @@ class CarryToBin(_PlaceBehaviour):
                 raise StepFailedError(f"touched on the way: {motion.reason}")
             self.log.note(self.snap.time, "carry resumed after a blip", reason=motion.reason)
         grip: Grip = self.bb.grip
-        if not grip.still_held(self.snap, self.params.touch_n):
+        if not self._still_held():
             # Where it fell is not known (into the slot below, or back onto the table): the slot
             # stays free. Taken, with 3 slots, fragile seed 23's retried can went round to slot 0,
             # onto the glass.
@@ -171,6 +171,7 @@ class CarryToBin(_PlaceBehaviour):
         self.feedback_message = f"above bin slot {index}"
 
     def _still_held(self) -> bool:
+        """Whether the carried object is still between the fingers (`Grip.still_held`)."""
         grip: Grip = self.bb.grip
         return grip.still_held(self.snap, self.params.touch_n)
 

@@ -519,14 +519,15 @@ class WorldConfig(_Model):
             return objects
         for index, obj in enumerate(objects):
             height = obj.size[2] if isinstance(obj, BoxSpec) else getattr(obj, "height", None)
-            if height is not None and bounds(height)[1] > region.max_height + _TOLERANCE:
+            tallest = bounds(height)[1] if height is not None else 0.0  # a URDF's is its own
+            if tallest > region.max_height + _TOLERANCE:
                 raise PydanticCustomError(
                     "taller_than_region",
                     "object {index} ('{name}') may be {height} m tall, above region.max_height {max}",
                     {
                         "index": index,
                         "name": obj.resolved_name(index),
-                        "height": bounds(height)[1],
+                        "height": tallest,
                         "max": region.max_height,
                         "at": (index, "size" if isinstance(obj, BoxSpec) else "height"),
                     },

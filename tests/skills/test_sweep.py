@@ -152,19 +152,27 @@ def _sweeps_and_feels_unmoved(episode, children: list, centre: np.ndarray, radiu
     assert not report["toppled"] and report["max_moved_m"] < 0.01
 
 
+def _first_object_in_explored_map(episode, scn, reaches: tuple[float, ...] | None = None, wc=None):
+    """The first object's centre, radius from the base axis and heading; sweep settings with one
+    tip reaching it (or `reaches`); the workcell (or `wc`); and a coverage map all explored."""
+    obj = episode.judge.world.objects[0]
+    centre = np.array(obj.initial_position[:2])
+    r, phi = float(np.hypot(*centre)), math.atan2(centre[1], centre[0])
+    params = SweepParams(tip_reaches=reaches or (round(r, 3),))
+    wc = wc or workcell(scn)
+    coverage = CoverageMap(wc, params)
+    coverage.covered[:] = True
+    return centre, r, phi, params, wc, coverage
+
+
 def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_path):
     """Explore seed 149: known objects stood under every landing before a shadow's near end, so
     its pass was dropped and the bottle in it never felt. The pass now starts from the far end."""
     scn = scenario(tmp_path, [CAN], region=(0.6, 0.9, -0.15, 0.15), budget=60)
     episode = started(scn)
     try:
-        can = episode.judge.world.objects[0]
-        centre = np.array(can.initial_position[:2])
-        r, phi = float(np.hypot(*centre)), math.atan2(centre[1], centre[0])
-        params = SweepParams(tip_reaches=(round(r, 3),))
-        wc = workcell(scn)
-        coverage = CoverageMap(wc, params)  # explored, but for a shadow around the can
-        coverage.covered[:] = True
+        centre, r, phi, params, wc, coverage = _first_object_in_explored_map(episode, scn)
+        # Explored, but for a shadow around the can.
         coverage.covered[(np.abs(coverage.phi - phi) < math.radians(8)) & (np.abs(coverage.r - r) < 0.05)] = (
             False
         )
@@ -199,13 +207,7 @@ def test_a_sliver_of_twenty_possible_centres_is_still_swept(tmp_path):
     scn = scenario(tmp_path, [BOTTLE], region=(0.6, 0.9, -0.15, 0.15), budget=60)
     episode = started(scn)
     try:
-        bottle = episode.judge.world.objects[0]
-        centre = np.array(bottle.initial_position[:2])
-        r, phi = float(np.hypot(*centre)), math.atan2(centre[1], centre[0])
-        wc = workcell(scn)
-        params = SweepParams(tip_reaches=(round(r, 3),))
-        coverage = CoverageMap(wc, params)
-        coverage.covered[:] = True
+        centre, r, phi, params, wc, coverage = _first_object_in_explored_map(episode, scn)
         sliver = (np.abs(coverage.r - r) < 0.015) & (np.abs(coverage.phi - phi) * r < 0.035)
         coverage.covered[sliver] = False
         assert params.min_pass_cells <= int(sliver.sum()) < 30
@@ -249,13 +251,11 @@ def test_a_light_bottle_inside_a_tips_forearm_reach_is_felt_by_a_shorter_tip_fir
     scn = scenario(tmp_path, [light], region=(0.51, 0.52, -0.005, 0.005), budget=90)
     episode = started(scn)
     try:
-        bottle = episode.judge.world.objects[0]
-        centre = np.array(bottle.initial_position[:2])
-        phi = math.atan2(centre[1], centre[0])
-        params = SweepParams(tip_reaches=(0.5, 0.62))
-        wc = dataclasses.replace(workcell(scn), region_x=(0.45, 0.98), region_y=(-0.38, 0.38))
-        coverage = CoverageMap(wc, params)  # explored, but for a shadow from 0.45 m to 0.66 m out
-        coverage.covered[:] = True
+        wide = dataclasses.replace(workcell(scn), region_x=(0.45, 0.98), region_y=(-0.38, 0.38))
+        centre, _, phi, params, wc, coverage = _first_object_in_explored_map(
+            episode, scn, reaches=(0.5, 0.62), wc=wide
+        )
+        # Explored, but for a shadow from 0.45 m to 0.66 m out.
         shadow = (np.abs(coverage.phi - phi) < math.radians(8)) & (coverage.r < 0.66)
         coverage.covered[shadow] = False
         first = coverage.next_pass(tip_shapes(params), 0.0, tallest=wc.max_object_height + TOP_BRUSH_M)

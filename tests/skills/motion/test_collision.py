@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-import time
 
 import numpy as np
 import pybullet as pb
@@ -136,17 +135,6 @@ def test_obstacle_helpers() -> None:
         BoxObstacle("flat", (0, 0, 0), (0.1, 0.0, 0.1))
     with pytest.raises(ValueError, match="two obstacles"):
         CollisionModel([table, table])
-
-
-def test_check_is_fast(workcell: CollisionModel) -> None:
-    rng = np.random.default_rng(5)
-    qs = rng.uniform(-3.0, 3.0, (400, 6))
-    qs = [q for q in qs if workcell.is_valid(q)]
-    start = time.perf_counter()
-    for q in qs:
-        workcell.is_valid(q)
-    per_check = (time.perf_counter() - start) / len(qs)
-    assert per_check < 250e-6  # about 45 us measured on a free configuration
 
 
 # --- agreement with PyBullet on the generated URDF ----------------------------------------

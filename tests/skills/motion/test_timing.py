@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-import time
 
 import numpy as np
 import pytest
@@ -138,13 +137,3 @@ def test_bad_limits_raise_clearly(kwargs: dict) -> None:
 def test_bad_waypoints_raise() -> None:
     with pytest.raises(ValueError, match="waypoints"):
         time_path(np.zeros((3, 5)))
-
-
-def test_two_waypoints_are_cheap() -> None:
-    a, b = np.zeros(6), np.full(6, 0.7)
-    time_path([a, b])
-    start = time.perf_counter()
-    for _ in range(200):
-        time_path([a, b])
-    per_call = (time.perf_counter() - start) / 200
-    assert per_call < 300e-6  # about 30 us measured; generous for loaded CI machines

@@ -70,24 +70,32 @@ def with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard:
 
 
 PUSH_FRAMES = 8  # control periods of wrench averaged for the held-back check
-PUSH_N = 1.0  # ... over this, against the motion: 5 sigma of that mean's noise (1 N per sample)
+PUSH_N = 1.0  # ... over this, across the tool: 5 sigma of that mean's noise (1 N per sample)
 
 
 def with_push(guard: Guard | None, way: np.ndarray) -> Guard:
-    """Add a held-back check to a guard: the wrist's force against `way` (a unit vector in
-    the sensor frame), averaged over the last PUSH_FRAMES control periods, over PUSH_N.
+    """Add a held-back check to a guard: the wrist's force across the tool (in the plane normal
+    to its axis, the table's plane for a tool pointing down), averaged over the last
+    PUSH_FRAMES control periods, over PUSH_N. `way`: the motion (a unit vector in the sensor
+    frame), to say whether the tool was held back or pushed aside.
 
     A finger's outer face has no taxels: sliding on, it pushed a 20 cm box over with 1.2 N
     (seed 149), far below the wrench guard's 5 N; the mean of eight periods is quiet enough
-    (0.18 N) to stop at 1 N. The wrench reads zero untouched (the tool's weight compensated):
-    a single reading as the rest would add its noise (0.5 N) to every check.
+    (0.18 N) to stop at 1 N. Nor has a finger's side edge: sliding past a box's corner, it
+    pushed the box aside at 1.3 N, square to the motion, and tipped it. The wrench reads zero
+    untouched (the tool's weight compensated): a single reading as the rest would add its
+    noise (0.5 N) to every check.
     """
-    frames: deque[float] = deque(maxlen=PUSH_FRAMES)
+    frames: deque[np.ndarray] = deque(maxlen=PUSH_FRAMES)
 
     def check(snap: Snapshot) -> str | None:
-        frames.append(-float(snap.wrench[:3] @ way))
-        if len(frames) == PUSH_FRAMES and sum(frames) / PUSH_FRAMES > PUSH_N:
-            return f"held back ({sum(frames) / PUSH_FRAMES:.2f} N)"
+        frames.append(-np.asarray(snap.wrench[:2], dtype=float))
+        if len(frames) == PUSH_FRAMES:
+            mean = np.mean(frames, axis=0)
+            force = float(np.linalg.norm(mean))
+            if force > PUSH_N:
+                back = float(mean @ way[:2]) >= 0.5 * force
+                return f"{'held back' if back else 'pushed aside'} ({force:.2f} N)"
         return guard(snap) if guard is not None else None
 
     return check

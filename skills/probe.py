@@ -143,6 +143,10 @@ def _fit_footprint(
     return fit
 
 
+def _rms(residuals: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(residuals**2)))
+
+
 def _outline_distance(fit: FootprintFit, pts: np.ndarray) -> np.ndarray:
     if fit.shape == "cylinder":
         return np.abs(np.hypot(pts[:, 0] - fit.center[0], pts[:, 1] - fit.center[1]) - fit.size[0] / 2)
@@ -265,6 +269,7 @@ def _fit(
     if len(touches) + len(supports) < 3 or len(touches) < 2:
         return None, None
     faces = [Support(t.direction, float(np.dot(t.point, t.direction))) for t in touches if any(t.direction)]
+    n_given = len(supports)
     supports = [*supports, *faces]
     pts = np.array([t.point for t in touches], dtype=float)
     normals = np.array([s.normal for s in supports], dtype=float).reshape(-1, 2)
@@ -316,6 +321,14 @@ def _fit(
     if ha < hb:  # the footprint's x is its longer side
         ha, hb, yaw = hb, ha, math.remainder(yaw + math.pi / 2, math.pi)
     box = FootprintFit("box", (float(xb[0]), float(xb[1])), (2 * ha, 2 * hb), yaw, rms_b, rms_c)
-    if rms_b < BOX_RATIO * rms_c and rms_c > ROUND_RMS_M and len(touches) >= 4:
+    # The shape is the fingers' call: their pads and faces place a side to a millimetre, the
+    # arm's soft pads (the supports given) to several. With those in, a square box 24 deg off
+    # every closing direction fitted a rectangle only 0.63 times the circle's residual, and
+    # was taken for a cylinder; by the fingers' touches alone, 0.51.
+    keep = np.ones(len(pts) + len(normals), dtype=bool)
+    keep[len(pts) : len(pts) + n_given] = False
+    fingers_b = _rms(rect.residuals(xb)[keep])
+    fingers_c = _rms(circle_residuals(circ.x, *data)[keep])
+    if fingers_b < BOX_RATIO * fingers_c and fingers_c > ROUND_RMS_M and len(touches) >= 4:
         return box, cylinder
     return cylinder, box

@@ -81,6 +81,8 @@ from skills.probe_guards import with_push, with_taxels
 from skills.sweep import timed
 from skills.workcell import Workcell
 
+LOOK_ACROSS_M = 0.10  # a top felt under the gripper's bottom: how far across the line it may stand
+
 
 class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behaviour.Behaviour):
     """Probe every hypothesis on the blackboard and replace it with what the probes found.
@@ -235,14 +237,46 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         if p.top_by_gripper:  # the gripper's soft bottom finds the top on its way down to the straddle
             found = yield from self._fingers(h, centre, supports, None, yaw0, find_top=True)
             if found is not None:
-                return found
+                # Its top reaches under the bottom's edge, up to 7 cm across the line (the
+                # bottom is 7.5 cm wide, its soft shell 1.5 cm more, a rim 2 cm beyond).
+                span = (centre - LOOK_ACROSS_M * v, centre + LOOK_ACROSS_M * v)
+                return (yield from self._outline_along(h, found, span, centre, supports, yaw0))
             # Nothing under its 10 cm: pad 8, 22 cm long across the line, looks wider.
-        top = yield from self._top(h, u, s_in, pan)
-        if top is None:  # nothing under the pad: too low to feel from above, or not there
+        pad_top = yield from self._top(h, u, s_in, pan)
+        if pad_top is None:  # nothing under the pad: too low to feel from above, or not there
             return h.with_(
                 position=(float(centre[0]), float(centre[1])), localized=True, confidence=0.3, probes=1
             )
-        return (yield from self._fingers(h, centre, supports, top, yaw0))
+        top, *ends = pad_top
+        found = yield from self._fingers(h, centre, supports, top, yaw0)
+        # The top lies somewhere under pad 8, 22 cm long across the line.
+        near = (s_in + self._mid_half()) * u
+        span = (near + (ends[0] @ v) * v, near + (ends[1] @ v) * v)
+        return (yield from self._outline_along(h, found, span, centre, supports, yaw0))
+
+    def _outline_along(
+        self,
+        h: Hypothesis,
+        found: Hypothesis,
+        span: tuple[np.ndarray, np.ndarray],
+        tried: np.ndarray,
+        supports: list[Support],
+        yaw0: float,
+    ) -> Iterator[_Step]:
+        """Where a top was felt somewhere along span but the fingers, straddling at `tried`,
+        found no outline: the gripper's bottom lands along the span until it meets the top,
+        and the fingers straddle there. Seeds 214 and 220 of explore_four: the guess stood 9
+        and 12 cm across the line, from a contact anywhere along a lowered cane's pad, and
+        the object ended a false positive and a miss. Where a top was landed on, the result
+        stands there, an outline found or not."""
+        if found.explains or found.height is None or self._over_budget():
+            return found
+        top = self.workcell.table_height + found.height
+        along = yield from self._top_along(h, span, top, tried)
+        if along is None:
+            return found
+        at, top = along
+        return (yield from self._fingers(h, at, supports, top, yaw0, follow_finger=False))
 
     def _move_above(self, xy: np.ndarray, yaw: float) -> Iterator[_Step]:
         """A planned move to point down above xy (fingers above everything known); False if no path."""

@@ -200,7 +200,8 @@ class CaneTipProbes:
         return worst
 
     def _top(self, h: Hypothesis, u: np.ndarray, s_in: float, pan: float) -> Iterator[_Step]:
-        """Lower pad 8 onto the top just beyond the near side; the top's z, or None."""
+        """Lower pad 8 onto the top just beyond the near side; (the top's z, pad 8's axis ends in
+        the table plane: the top lies somewhere under it), or None."""
         p = self.params
         shape = ArmShape("tip", s_in + p.min_half_width, p.tip_wrist_z)
         yield from self._tip_rise(pan)
@@ -216,7 +217,9 @@ class CaneTipProbes:
         top = None
         if result.touched and result.reason.startswith(f"pad {PAD8} "):
             pad = pad_poses(result.snap.q, self._base())[PAD8]
-            top = float(pad[2, 3]) - PAD8_RADIUS + result.speed * TOP_DELAY_S
+            z = float(pad[2, 3]) - PAD8_RADIUS + result.speed * TOP_DELAY_S
+            half = rm.MODEL.pads[PAD8].shape.size[1] / 2
+            top = z, pad[:2, 3] - half * pad[:2, 2], pad[:2, 3] + half * pad[:2, 2]
         yield from self._tip_rise(pan)
         return top
 

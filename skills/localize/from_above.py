@@ -84,28 +84,60 @@ class FromAbove:
             return None if tried else h
         return (yield from self._fingers(h, hit, [], top, line_yaw))
 
-    def _landing_from(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Step]:
+    def _top_along(
+        self, h: Hypothesis, span: tuple[np.ndarray, np.ndarray], top: float, tried: np.ndarray
+    ) -> Iterator[_Step]:
+        """Land the gripper's bottom at points along span, where a top at about `top` was felt
+        somewhere (by the long pad 8), nearest `tried` first (a landing there found none); the
+        fingers close along the span, so the bottom's 10 cm lie along it and landings
+        `landing_step_m` apart leave no gap. (Where the top's landings led, its z), or None.
+        """
+        p = self.params
+        a, b = span
+        length = float(np.linalg.norm(b - a))
+        n = max(1, int(length / p.landing_step_m + 0.5))
+        points = [a + (b - a) * k / n for k in range(n + 1)]
+        points.sort(key=lambda x: float(np.linalg.norm(x - tried)))
+        yaw = math.atan2(b[1] - a[1], b[0] - a[0]) + math.pi / 2
+        self._sync_obstacles(exclude=h.name)  # the moves come down onto it
+        for point in points:
+            if self._over_budget():
+                break
+            if np.linalg.norm(point - tried) < 0.03:
+                continue
+            if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
+                continue  # that is another object's top
+            landed = yield from self._landing_from(point, yaw, h, top)
+            if landed is not None and landed.top is not None:
+                return landed.at, landed.top
+        return None
+
+    def _landing_from(
+        self, point: np.ndarray, yaw: float, h: Hypothesis, near: float | None = None
+    ) -> Iterator[_Step]:
         """Pad 10 landed on a top at point, or where the landings there lead (`at`: its centre),
         or None if none met a top.
 
         Pressed near the bottom's edge, the top reaches out beyond it: land again over where it
         pressed, until the top presses near the middle (its centre). A finger stopped on
         something: a top stands under that finger; the bottom lands there (unless the bottom
-        has felt a top already: a finger then met its rim).
+        has felt a top already: a finger then met its rim). `near`: the top's z, if felt already.
         """
-        landed = yield from self._body_top(point, yaw, h)
+        landed = yield from self._body_top(point, yaw, h, near)
         for _ in range(2):
             if landed is None or np.linalg.norm(landed.at - point) < 0.02 or self._over_budget():
                 break
             point = landed.at
-            again = yield from self._body_top(point, yaw, h)
+            again = yield from self._body_top(point, yaw, h, near)
             if again is not None and (again.top is not None or landed.top is None):
                 landed = again
             elif landed.top is None:
                 landed = None
         return landed if landed is not None and landed.top is not None else None
 
-    def _body_top(self, point: np.ndarray, yaw: float, h: Hypothesis) -> Iterator[_Step]:
+    def _body_top(
+        self, point: np.ndarray, yaw: float, h: Hypothesis, near: float | None = None
+    ) -> Iterator[_Step]:
         """The open gripper lowered at point until pad 10's bottom meets a top (`at`: its centre).
 
         Quickly until the fingertips are at the highest top there can be, at the fingers'
@@ -120,6 +152,7 @@ class FromAbove:
         rigid finger end gently (the arm's stiffness: 365, 118 and 65 N on a can's top at 3, 1
         and 0.5 cm/s, in the first physics step), so the next landing puts the soft bottom there.
         A pad 10 reading that pressing does not bear out was a blip: the way down goes on.
+        `near`: the top's z, felt already elsewhere: the bottom goes no lower than 3 cm below it.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -129,6 +162,8 @@ class FromAbove:
         highest = z0 + self.workcell.max_object_height + 0.01
         least = h.min_height if h.min_height is not None else 0.0
         lowest = z0 + max(least, p.min_top_m) - 0.01
+        if near is not None:
+            lowest = max(lowest, near - 0.03)
         guard = GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n)
         assert self._robot is not None
         for _ in range(1 + BLIP_RETRIES):

@@ -180,6 +180,35 @@ def test_a_top_felt_at_the_bottoms_edge_leads_the_fingers_over_the_object(tmp_pa
         assert not report["toppled"] and report["max_moved_m"] < 0.01, report
 
 
+@pytest.mark.parametrize(
+    ("spec", "across"), [(CAN, 0.09), (BOTTLE, 0.09), (CAN, 0.11)], ids=["can9", "bottle9", "can11"]
+)
+def test_a_top_felt_beside_the_fingers_strip_is_looked_for_along_the_line_across(tmp_path, spec, across):
+    """Explore_four seeds 214 and 220: a contact anywhere along a lowered cane's pad put the
+    guess 9 and 12 cm across the line from the object, sure of it. The gripper's bottom or
+    pad 8 felt a top, the fingers' strip met no side, and the object ended a miss. Landings
+    along the line across now find the top, and the fingers its outline there."""
+    with _probing(tmp_path, spec, across_m=across) as (episode, _, centre, _):
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.015, found
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+
+
+def test_a_fingers_side_edge_passing_a_box_corner_stops_before_tipping_it(tmp_path):
+    """A box 9 cm across the line from its guess, turned 30 deg: re-centred on the rim the
+    bottom landed on, the strip passed the box's corner with a finger's side edge, where no
+    taxel is. It pushed the box aside at 1.3 N, square to the slide, and tipped it. The wrist's
+    force across the tool, in any direction, stops the slide."""
+    with _probing(tmp_path, BOX, across_m=0.09) as (episode, _, centre, _):
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+        assert found.shape == "box" and math.dist(found.position, centre) < 0.01, found
+
+
 def test_a_blip_of_the_grippers_bottom_on_the_way_down_to_a_top_does_not_stop_it(tmp_path):
     """One sample of pad 10 8 Pa high, 10 cm above a box's top, nothing pressing it (explore
     seed 115 had such a +3 Pa blip). Taken for the top, it set the box 31 cm tall and its

@@ -25,6 +25,9 @@ sim-time budget):
 4. **Fit** a circle or a rectangle to the outline points and the near side
    (`skills.probe`): centre, size, yaw; the height from step 2.
 
+A top felt but no outline (the guess stood beside the object, across the line): the
+gripper's bottom lands along the line across, where the top may be, and steps 3-4 run there.
+
 A hypothesis whose near side is not found is dropped. Motions are planned with
 OMPL around everything known (table, bin, the other hypotheses grown by a
 margin), or follow straight lines (`skills.motion.cartesian`), timed by Ruckig;

@@ -88,7 +88,7 @@ class FromAbove:
         self, h: Hypothesis, span: tuple[np.ndarray, np.ndarray], top: float, tried: np.ndarray
     ) -> Iterator[_Step]:
         """Land the gripper's bottom at points along span, where a top at about `top` was felt
-        somewhere (by the long pad 8), nearest `tried` first (a landing there found none); the
+        somewhere (under pad 8, or the bottom's edge), nearest `tried` first (tried already); the
         fingers close along the span, so the bottom's 10 cm lie along it and landings
         `landing_step_m` apart leave no gap. (Where the top's landings led, its z), or None.
         """

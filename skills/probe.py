@@ -287,7 +287,8 @@ def _fit(
         f_scale=0.003,
         max_nfev=MAX_EVALUATIONS,
     )
-    rms_c = float(np.sqrt(np.mean(circle_residuals(circ.x, *data) ** 2)))
+    res_c = circle_residuals(circ.x, *data)
+    rms_c = _rms(res_c)
 
     # Touches on two facing sides alone leave a rectangle free to grow along them: no side may
     # reach much beyond the touches' spread (the probes went all round the object).
@@ -307,7 +308,7 @@ def _fit(
             f_scale=0.003,
             max_nfev=MAX_EVALUATIONS,
         )
-        rms = float(np.sqrt(np.mean(rect.residuals(sol.x) ** 2)))
+        rms = _rms(rect.residuals(sol.x))
         if 2 * max(abs(sol.x[2]), abs(sol.x[3])) > span + SPAN_MARGIN_M:
             continue
         if best is None or rms < best[0]:
@@ -328,7 +329,7 @@ def _fit(
     keep = np.ones(len(pts) + len(normals), dtype=bool)
     keep[len(pts) : len(pts) + n_given] = False
     fingers_b = _rms(rect.residuals(xb)[keep])
-    fingers_c = _rms(circle_residuals(circ.x, *data)[keep])
+    fingers_c = _rms(res_c[keep])
     if fingers_b < BOX_RATIO * fingers_c and fingers_c > ROUND_RMS_M and len(touches) >= 4:
         return box, cylinder
     return cylinder, box

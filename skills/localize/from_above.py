@@ -67,22 +67,28 @@ class FromAbove:
         offsets = [0.0]
         for k in range(1, int(reach / p.landing_step_m + 0.5) + 1):
             offsets += [k * p.landing_step_m, -k * p.landing_step_m]
-        hit, top, tried = None, None, 0
-        for along in offsets:
+        landed, tried = yield from self._first_top(h, [guess + along * axis for along in offsets], yaw)
+        if landed is None:
+            yield from self._rise_clear()
+            return None if tried else h
+        return (yield from self._fingers(h, landed.at, [], landed.top, line_yaw))
+
+    def _first_top(
+        self, h: Hypothesis, points: list[np.ndarray], yaw: float, near: float | None = None
+    ) -> Iterator[_Step]:
+        """Land at each point in turn (but on another hypothesis' top) until a landing meets a
+        top: (that `_Landed`, or None; how many points were tried)."""
+        tried = 0
+        for point in points:
             if self._over_budget():
                 break
-            point = guess + along * axis
             if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
                 continue  # that is another object's top
             tried += 1
-            landed = yield from self._landing_from(point, yaw, h)
+            landed = yield from self._landing_from(point, yaw, h, near)
             if landed is not None:
-                top, hit = landed.top, landed.at
-                break
-        if hit is None:
-            yield from self._rise_clear()
-            return None if tried else h
-        return (yield from self._fingers(h, hit, [], top, line_yaw))
+                return landed, tried
+        return None, tried
 
     def _top_along(
         self, h: Hypothesis, span: tuple[np.ndarray, np.ndarray], top: float, tried: np.ndarray
@@ -98,19 +104,11 @@ class FromAbove:
         n = max(1, int(length / p.landing_step_m + 0.5))
         points = [a + (b - a) * k / n for k in range(n + 1)]
         points.sort(key=lambda x: float(np.linalg.norm(x - tried)))
+        points = [x for x in points if np.linalg.norm(x - tried) >= 0.03]
         yaw = math.atan2(b[1] - a[1], b[0] - a[0]) + math.pi / 2
         self._sync_obstacles(exclude=h.name)  # the moves come down onto it
-        for point in points:
-            if self._over_budget():
-                break
-            if np.linalg.norm(point - tried) < 0.03:
-                continue
-            if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
-                continue  # that is another object's top
-            landed = yield from self._landing_from(point, yaw, h, top)
-            if landed is not None and landed.top is not None:
-                return landed.at, landed.top
-        return None
+        landed, _ = yield from self._first_top(h, points, yaw, top)
+        return None if landed is None else (landed.at, landed.top)
 
     def _landing_from(
         self, point: np.ndarray, yaw: float, h: Hypothesis, near: float | None = None

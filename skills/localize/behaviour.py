@@ -134,6 +134,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         self._motion_id = -1
         self._result: _Result | None = None
         self._finger_on_top: np.ndarray | None = None  # where the last straddle's descent met a top
+        self._held_ahead: tuple[float, float] | None = None  # a finger's outer face held back there
         self._grip_since = 0.0
         self._hypothesis_start = 0.0
         self._taxel_history: deque[np.ndarray] = deque(maxlen=8)

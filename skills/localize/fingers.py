@@ -158,6 +158,20 @@ class FingerProbes:
                     # wanders by 2-3 cm from landing to landing).
                     midway = centre + 0.5 * (self._finger_on_top - centre)
                     return (yield from self._fingers(h, midway, supports, top, yaw0, follow_finger=False))
+                held = self._held_ahead if follow_finger and k == 0 and not found else None
+                if held is not None and not self._duplicate(held, 0.01):
+                    # Neither finger's taxels felt a side, but a finger's outer face, where no
+                    # taxel is, was held back: something stands just beyond the fingers (seed
+                    # 149: a box 14 cm past a guess that the near side of another had placed;
+                    # the top felt was that other's, and a finger came down onto the box's top
+                    # at 167 N). The straddles start again past that face, at the size class's
+                    # middle half-width, where the gripper's bottom lands on its top; the near
+                    # side and the top felt were not this object's.
+                    way = (np.asarray(held) - centre) / np.linalg.norm(np.asarray(held) - centre)
+                    past = np.asarray(held) + self._mid_half() * way
+                    return (
+                        yield from self._fingers(h, past, [], None, yaw0, find_top=True, follow_finger=False)
+                    )
                 touches += found
                 if len(found) == 2:  # re-centre along this direction
                     mid = 0.5 * (np.dot(found[0].point, w) + np.dot(found[1].point, w))
@@ -233,6 +247,7 @@ class FingerProbes:
                 np.array([*centre, z_probe]), speed, "descend", guard, taxel_n=p.taxel_force_n
             )
         self._finger_on_top = None
+        self._held_ahead = None
         if self._result is not None and self._result.touched:  # brushed something going down
             if self._result.reason.startswith("taxels"):
                 self._finger_on_top = self._stopped_finger(self._result)
@@ -474,6 +489,11 @@ class FingerProbes:
         result = self._result
         assert result is not None
         touch = None
+        if result.touched and result.reason.startswith("held back") and self._held_ahead is None:
+            # The finger ahead met something with its outer face: beyond the fingers.
+            outer = result.snap.gripper_width / 2 + rm.FINGERTIP_PAD_SIZE[1] + rm.FINGER_SIZE[1]
+            held = self._tcp(result.snap)[:2, 3] + outer * u
+            self._held_ahead = (float(held[0]), float(held[1]))
         if result.touched and result.reason.startswith("taxels"):
             snap = result.snap
             tcp = self._tcp(snap)

@@ -209,6 +209,49 @@ def test_a_fingers_side_edge_passing_a_box_corner_stops_before_tipping_it(tmp_pa
         assert found.shape == "box" and math.dist(found.position, centre) < 0.01, found
 
 
+class _StraddlesFrom(LocalizeHypotheses):
+    """The localization entered at the fingers' straddles, around a given centre and top."""
+
+    def __init__(self, wc: Workcell, centre: tuple[float, float], top: float) -> None:
+        super().__init__("Localize", wc)
+        self._at, self._top_at = np.array(centre), top
+
+    def _localize(self, h):
+        return (yield from self._fingers(h, self._at, [], self._top_at, math.atan2(h.axis[1], h.axis[0])))
+
+
+def test_a_finger_held_back_by_its_outer_face_leads_the_straddles_past_it(tmp_path):
+    """Seed 149: another object's near side put the fingers' strip 14 cm short of a box, and
+    the top felt was the other's, 5 cm above the box's. The finger ahead met the box with its
+    outer face, where no taxel is, and was held back; the taxels felt nothing, the straddles
+    moved across and a finger came down onto the box's top at 167 N. Now they start again
+    past the face that was held back, and find the box."""
+    scn = scenario(tmp_path, [BOX], region=(0.69, 0.71, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    try:
+        box = episode.judge.world.objects[0]
+        centre, h = as_a_sweep_leaves_it(box)
+        corners = np.array([[sx * 0.035, sy * 0.025] for sx in (-1, 1) for sy in (-1, 1)])
+        yaw = box.initial_yaw
+        turn = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+        near_x = centre[0] + float(np.min(corners @ turn.T @ np.array([1.0, 0.0])))
+        # The finger ahead's outer face 1 cm short of the box's near side, square to the line.
+        start = (near_x - 0.075 - 0.016 - 0.01, centre[1] + 0.01)
+        wc = workcell(scn)
+        localize = _StraddlesFrom(wc, start, wc.table_height + box.height + 0.05)
+        root = py_trees.composites.Sequence(
+            "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]
+        )
+        with_tree(episode, root)
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+        assert found.shape == "box" and math.dist(found.position, centre) < 0.01, found
+    finally:
+        episode.client.disconnect()
+
+
 def test_a_blip_of_the_grippers_bottom_on_the_way_down_to_a_top_does_not_stop_it(tmp_path):
     """One sample of pad 10 8 Pa high, 10 cm above a box's top, nothing pressing it (explore
     seed 115 had such a +3 Pa blip). Taken for the top, it set the box 31 cm tall and its

@@ -282,9 +282,9 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
 
     Reads: `contacts_key` (list[Contact]), `coverage_key` (CoverageMap), and the hypotheses
     already on `hypotheses_key`: localized ones are kept, and contacts they explain (within
-    `explained_m` of their footprint) are not clustered again; one pinned by a side at most
-    (`Hypothesis.explains` False) explains none, and is replaced by what its contacts
-    become, if anything. `rejected_key`: names of
+    `explained_m` of their footprint, by default the stop's tolerance) are not clustered
+    again; one pinned by a side at most (`Hypothesis.explains` False) explains none, and is
+    replaced by what its contacts become, if anything. `rejected_key`: names of
     hypotheses probing found nothing at; their contacts touched different objects (they
     are not grouped together again), or, a lone contact, nothing worth probing again.
     Writes: `hypotheses_key` (list[Hypothesis]), `labels_key` (cluster index per contact, -1 noise),
@@ -301,7 +301,7 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
         hypotheses_key: str = "/explore/hypotheses",
         labels_key: str = "/explore/contact_clusters",
         table_z: float = 0.0,
-        explained_m: float = 0.03,
+        explained_m: float | None = None,
         rejected_key: str = "/explore/rejected",
         members_key: str | None = None,
         max_height: float | None = None,
@@ -309,7 +309,9 @@ class ClusterContacts(py_trees.behaviour.Behaviour):
         super().__init__(name)
         self.params = params or ClusterParams()
         self.table_z = table_z
-        self.explained_m = explained_m
+        # A pad that touched an outline stopped on it or a little into it, never further off
+        # than its overshoot and compression: 2 cm off, another object stood there (seed 203).
+        self.explained_m = self.params.tolerance_m if explained_m is None else explained_m
         self.max_height = max_height  # a touch entirely above the tallest object's top is no object
         self.bb = self.attach_blackboard_client(name)
         self.bb.register_key("contacts", Access.READ, remap_to=contacts_key)

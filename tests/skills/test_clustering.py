@@ -7,7 +7,7 @@ import py_trees
 import pytest
 
 from robots.frames import pad_poses
-from skills.clustering import ClusterContacts, ClusterParams, cluster_contacts
+from skills.clustering import ClusterContacts, ClusterParams, _explains, cluster_contacts
 from skills.contact import estimate_contact, pad_motion
 from skills.coverage import CoverageMap
 from skills.hypothesis import UNSURE_CONFIDENCE, Hypothesis
@@ -129,6 +129,30 @@ def _cluster_again(known: Hypothesis) -> list[str]:
         writer.set(keys[key], value)
     behaviour.tick_once()
     return [h.name for h in py_trees.blackboard.Blackboard.storage["/t/hypotheses"]]
+
+
+@pytest.mark.parametrize("nearest", [0.0, 0.2, 0.5, 0.8, 1.0])
+def test_a_localized_outline_explains_a_contact_only_within_the_stops_tolerance(nearest):
+    """Explore_four seed 203: a wrist pad's touch of a bottle passed 1.9 cm from a carton
+    already localized, on the pad's far side; taken for the carton's, it was never clustered,
+    and the bottle went unfound. A pad that touched an outline stops on it or a little into it
+    (its overshoot and compression, `ClusterParams.tolerance_m`), never 2 cm short of it."""
+    _, touch = _blip()
+    points, normals = np.array(touch.candidates), np.array(touch.normals)
+    leading = np.flatnonzero(np.abs(normals[:, 2]) < 0.1)  # the line that leads the motion
+    i = leading[round(nearest * (len(leading) - 1))]  # the outline faces this point of it
+    n = normals[i, :2] / np.linalg.norm(normals[i, :2])
+    behaviour = ClusterContacts("Cluster New Contacts")
+    assert behaviour.explained_m == ClusterParams().tolerance_m
+
+    def box(gap: float) -> Hypothesis:
+        centre = points[i, :2] + (0.03 + gap) * n
+        return Hypothesis("h0", tuple(centre), (0.06, 0.06), math.atan2(n[1], n[0]), localized=True, probes=8)
+
+    for gap in (-0.01, 0.0, 0.01):  # pressed into it, on it, or stopped just short of it
+        assert _explains(box(gap), touch, behaviour.explained_m), gap
+    for gap in (0.02, 0.03):  # another object stood there: the touch is not this outline's
+        assert not _explains(box(gap), touch, behaviour.explained_m), gap
 
 
 def test_a_hypothesis_pinned_by_one_side_at_most_explains_no_contact():

@@ -73,7 +73,7 @@ def test_shipped_scenario_validates_with_every_variant(path: Path) -> None:
     for name in [None, *scenario.variants]:
         varied = scenario.with_variant(name)
         assert varied.variant == name
-        assert len(varied.world.objects) >= 3
+        assert 2 <= len(varied.world.objects) <= 4  # the size class: 2-4 per table
 
 
 @pytest.mark.parametrize("path", shipped_scenario_paths(), ids=lambda p: p.name)

@@ -35,7 +35,7 @@ PAD_HALF_LENGTH = rm.FINGERTIP_PAD_SIZE[2] / 2
 BODY_ABOVE_TCP = rm.FINGER_LENGTH - PAD_HALF_LENGTH
 # The fingertips reach this far below the TCP.
 TIPS_BELOW_TCP = PAD_HALF_LENGTH
-FINGER_THICKNESS = rm.FINGER_SIZE[1] + rm.FINGERTIP_PAD_SIZE[1]
+FINGER_THICKNESS = rm.FINGER_THICKNESS
 MAX_OPENING = 2 * rm.MAX_HALF_STROKE
 # The fingers stand around an object (`fingers_around`): this near its centre and its grasp
 # height, the footprint this far inside each open finger.

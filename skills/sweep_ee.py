@@ -64,7 +64,6 @@ from skills.workcell import Workcell
 
 TIP = rm.FINGERTIP_PAD_SIZE[2] / 2  # TCP to the fingertips' lower end, along the tool axis (m)
 FINGER_HALF_X = rm.FINGER_SIZE[0] / 2  # a finger's half-width across its pad (m)
-FINGER_OUT = rm.FINGER_SIZE[1] + rm.FINGERTIP_PAD_SIZE[1]  # pad face to the finger's outer face (m)
 UPRIGHT_BODY_M = rm.FINGER_LENGTH  # ending upright, the gripper body's bottom clears the hover height
 CONTACT_UP_M = 0.02  # a push meets the fingers about this far above their lowest point (m)
 DELAY_S = 0.042  # the push guard's four-period average: about two and a half periods late
@@ -84,15 +83,9 @@ def _tool_points(width: float) -> tuple[np.ndarray, np.ndarray]:
     body_z = rm.TOOL_OFFSET - rm.FT_THICKNESS  # the TCP to the gripper body's flange end
     bx, by, bz = rm.GRIPPER_BODY_SIZE
     shell = rm.MODEL.pads[10].shape  # the body's pad, around it and under it
-    fz = rm.FINGER_SIZE[2]
-    fingers = np.vstack(
-        [
-            _box(
-                (0.0, s * (width / 2 + FINGER_OUT / 2), TIP - fz / 2), (FINGER_HALF_X, FINGER_OUT / 2, fz / 2)
-            )
-            for s in (1.0, -1.0)
-        ]
-    )
+    fz, half_t = rm.FINGER_SIZE[2], rm.FINGER_THICKNESS / 2
+    halves = (FINGER_HALF_X, half_t, fz / 2)
+    fingers = np.vstack([_box((0.0, s * (width / 2 + half_t), TIP - fz / 2), halves) for s in (1.0, -1.0)])
     rest = np.vstack(
         [
             _box((0.0, 0.0, bz / 2 - body_z), (bx / 2, by / 2, bz / 2)),  # the gripper body

@@ -167,8 +167,8 @@ class FingerProbes:
                     # at 167 N). The straddles start again past that face, at the size class's
                     # middle half-width, where the gripper's bottom lands on its top; the near
                     # side and the top felt were not this object's.
-                    way = (np.asarray(held) - centre) / np.linalg.norm(np.asarray(held) - centre)
-                    past = np.asarray(held) + self._mid_half() * way
+                    away = np.asarray(held) - centre
+                    past = np.asarray(held) + self._mid_half() * away / np.linalg.norm(away)
                     return (
                         yield from self._fingers(h, past, [], None, yaw0, find_top=True, follow_finger=False)
                     )
@@ -491,8 +491,7 @@ class FingerProbes:
         touch = None
         if result.touched and result.reason.startswith("held back") and self._held_ahead is None:
             # The finger ahead met something with its outer face: beyond the fingers.
-            outer = result.snap.gripper_width / 2 + rm.FINGERTIP_PAD_SIZE[1] + rm.FINGER_SIZE[1]
-            held = self._tcp(result.snap)[:2, 3] + outer * u
+            held = self._tcp(result.snap)[:2, 3] + (result.snap.gripper_width / 2 + rm.FINGER_THICKNESS) * u
             self._held_ahead = (float(held[0]), float(held[1]))
         if result.touched and result.reason.startswith("taxels"):
             snap = result.snap

@@ -14,11 +14,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import approx_fprime
 
+from robots import model as rm
 from robots.kinematics import wrist_turn
 from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
 from skills.localize import LocalizeHypotheses
 from skills.localize.behaviour import _known_world
+from skills.localize.params import LocalizeParams
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import standing_room
 from skills.motion.planner import plan
@@ -231,12 +233,11 @@ def test_a_finger_held_back_by_its_outer_face_leads_the_straddles_past_it(tmp_pa
     try:
         box = episode.judge.world.objects[0]
         centre, h = as_a_sweep_leaves_it(box)
-        corners = np.array([[sx * 0.035, sy * 0.025] for sx in (-1, 1) for sy in (-1, 1)])
-        yaw = box.initial_yaw
-        turn = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
-        near_x = centre[0] + float(np.min(corners @ turn.T @ np.array([1.0, 0.0])))
-        # The finger ahead's outer face 1 cm short of the box's near side, square to the line.
-        start = (near_x - 0.075 - 0.016 - 0.01, centre[1] + 0.01)
+        (dx, dy), yaw = np.array(box.footprint) / 2, box.initial_yaw
+        near_x = centre[0] - (dx * abs(math.cos(yaw)) + dy * abs(math.sin(yaw)))  # the box's near side
+        # The finger ahead's outer face 1 cm short of it: the line runs along x through the box.
+        reach = LocalizeParams().open_width_m / 2 + rm.FINGER_THICKNESS
+        start = (near_x - reach - 0.01, centre[1] + 0.01)
         wc = workcell(scn)
         localize = _StraddlesFrom(wc, start, wc.table_height + box.height + 0.05)
         root = py_trees.composites.Sequence(

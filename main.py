@@ -91,12 +91,28 @@ def _print_record(record: dict[str, Any]) -> None:
             cleared = "yes" if r["cleared"] else "[red]no[/]"
             table.add_row(r.get("look", ""), r["hypothesis"], xy, str(r["attempts"]), cleared, failures)
         console.print(table)
+    _print_time_spent(record)
     colour = {"success": "green", "failure": "yellow", "error": "red"}[record["outcome"]]
     reason = f" ({record['reason']})" if record.get("reason") else ""
     console.print(f"outcome: [{colour}]{record['outcome']}[/]{reason}", markup=True)
     console.print(f"robot time {record['robot_time_s']:.1f} s, wall time {record['wall_time_s']:.1f} s")
     if record.get("traceback"):
         console.print(record["traceback"], markup=False)
+
+
+def _print_time_spent(record: dict[str, Any], motions: int = 8) -> None:
+    """Where the robot time went: by node, and the sweeps' and localization's longest motions."""
+    by_node = record.get("robot_time_by_node_s") or {}
+    total = sum(by_node.values())
+    if not total:
+        return
+    rows = [*by_node.items(), *list((record.get("robot_time_by_motion_s") or {}).items())[:motions]]
+    table = Table(title="where the robot time went", title_justify="left")
+    for col in ("node (: motion)", "s", "share"):
+        table.add_column(col)
+    for k, (what, t) in enumerate(rows):
+        table.add_row(what, f"{t:.1f}", f"{100 * t / total:.0f} %", end_section=k == len(by_node) - 1)
+    console.print(table)
 
 
 def _flag(value: bool) -> str:

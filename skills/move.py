@@ -46,6 +46,12 @@ def still_moving(snap: Snapshot, motion_id: int) -> Status | None:
     return None
 
 
+def motion_kind(what: str) -> str:
+    """A stepping behaviour's motion kind from its label ("cane 0: lower" is a "lower"): what
+    `tasks.time_ledger` charges robot time to."""
+    return what.rsplit(": ", 1)[-1]
+
+
 NOT_STARTED = "not_started"
 
 

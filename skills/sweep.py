@@ -38,7 +38,7 @@ from skills.contact import Contact, estimate_contact, pad_motion
 from skills.coverage import CoverageMap
 from skills.guards import GuardSpec, make_guard
 from skills.motion.timing import JointTrajectory, time_path
-from skills.move import still_moving
+from skills.move import motion_kind, still_moving
 from skills.sweep_plan import (
     TOP_BRUSH_M,
     ArmShape,
@@ -194,6 +194,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         self._steps: Iterator[Step] | None = None
         self._current: Step | None = None
         self._motion_id = -1
+        self.motion_kind: str | None = None  # what the robot time goes to (`tasks.time_ledger`)
         self._touched: list[Contact] = []
         self._shape: ArmShape | None = None  # the shape the arm is in (low or hovering)
         self._low = False
@@ -533,6 +534,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         guard = make_guard(self.guard_spec, calibration, robot.sense()) if guarded else None
         self._motion_id = robot.execute(timed(path, scale), guard)
         self.feedback_message = what
+        self.motion_kind = motion_kind(what)
         return True
 
     def update(self) -> Status:

@@ -56,7 +56,7 @@ from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import table_obstacle
 from skills.motion.planner import plan_to_pose
-from skills.move import still_moving
+from skills.move import motion_kind, still_moving
 from skills.probe_guards import window_load
 from skills.sweep import _explained_by, search_client, timed
 from skills.sweep_plan import SweepParams
@@ -437,6 +437,7 @@ class EndEffectorSweep(py_trees.behaviour.Behaviour):
         self._steps: Iterator[_Move] | None = None
         self._step: _Move | None = None
         self._motion_id = -1
+        self.motion_kind: str | None = None  # what the robot time goes to (`tasks.time_ledger`)
         self._result: tuple[bool, str, Snapshot] | None = None
         self.coverage: CoverageMap | None = None
         z0 = workcell.table_height
@@ -800,6 +801,7 @@ class EndEffectorSweep(py_trees.behaviour.Behaviour):
         )
         self._motion_id = robot.execute(trajectory, guard)
         self.feedback_message = step.what
+        self.motion_kind = motion_kind(step.what)
         return True
 
     def update(self) -> Status:

@@ -28,6 +28,7 @@ from robots.taxels import TaxelParams
 from skills.workcell import Workcell
 from skills.world_model import known_world
 from tasks.registry import Task, get_task
+from tasks.time_ledger import TimeLedger
 from tasks.tree_observer import FailureObserver
 from worlds.judge import Judge
 from worlds.scenario import Scenario
@@ -47,6 +48,7 @@ class Episode:
     tree: py_trees.trees.BehaviourTree
     observer: FailureObserver
     steps_per_control: int
+    ledger: TimeLedger
 
     def tick(self) -> Status:
         """One control period: guards, one tick, the physics up to the next period."""
@@ -164,10 +166,11 @@ def start_episode(scenario: Scenario, seed: int, gui: bool = False) -> Episode:
     root = task.build(scenario, workcell(scenario))
     tree = py_trees.trees.BehaviourTree(root)
     observer = FailureObserver(clock=lambda: robot.time)
-    tree.visitors.append(observer)
+    ledger = TimeLedger(clock=lambda: robot.time)
+    tree.visitors += [observer, ledger]
     tree.setup(robot=robot, world_model=known_world(workcell(scenario)))
     steps = scenario.sim.physics_hz // scenario.sim.control_hz
-    return Episode(scenario, seed, client, robot, judge, task, tree, observer, steps)
+    return Episode(scenario, seed, client, robot, judge, task, tree, observer, steps, ledger)
 
 
 def run_episode(
@@ -217,6 +220,10 @@ def run_episode(
             record["robot_time_s"] = round(episode.robot.time, 4)
             record["tree"] = py_trees.display.unicode_tree(episode.tree.root, show_status=True)
             record["node_failures"] = episode.observer.failures
+            episode.ledger.close()
+            spent = episode.ledger.report()
+            record["robot_time_by_node_s"] = spent["by_node"]
+            record["robot_time_by_motion_s"] = spent["by_motion"]
             if "objects" not in record:
                 record["objects"] = episode.judge.evaluate()["objects"]
             for obj in record["objects"]:  # what the robot was doing when it fell or broke

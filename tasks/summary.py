@@ -37,6 +37,11 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tu
     return float(ci.low), float(ci.high)
 
 
+# The episode records' time ledger (`tasks.time_ledger`); the summary gives the mean per episode.
+LEDGER_KEYS = ("robot_time_by_node_s", "robot_time_by_motion_s")
+TOP_MOTIONS = 12  # the motions listed in summary.md (summary.json keeps all)
+
+
 def _node(reason: str) -> str:
     """A reason reads 'Node Name: what it said'; the node is what is counted."""
     return reason.split(":", 1)[0].strip() or "unknown"
@@ -58,7 +63,10 @@ def summarize_variant(records: list[dict[str, Any]]) -> dict[str, Any]:
     node_failures: Counter[str] = Counter()
     upset_by: Counter[str] = Counter()  # the leaf running when an object fell or broke
     robot_time = wall_time = 0.0
+    spent = {key: Counter() for key in LEDGER_KEYS}  # robot time by node, by motion
     for r in records:
+        for key, counter in spent.items():
+            counter.update(r.get(key) or {})
         objs = r.get("objects") or []
         n_bin = sum(bool(o.get("in_bin")) for o in objs)
         objects += len(objs)
@@ -110,6 +118,11 @@ def summarize_variant(records: list[dict[str, Any]]) -> dict[str, Any]:
         "failure_reasons": dict(reasons.most_common()),
         "node_failures": dict(node_failures.most_common()),
         "upset_by": dict(upset_by.most_common()),
+        **{
+            key: {k: round(v / len(records), 2) for k, v in counter.most_common()}
+            for key, counter in spent.items()
+            if records
+        },
     }
 
 
@@ -184,7 +197,23 @@ def markdown(summary: dict[str, Any]) -> str:
             lines.append("|---|---|")
             lines += [f"| {what} | {n} |" for what, n in v["upset_by"].items()]
             lines.append("")
+        lines += _time_spent(v)
     return "\n".join(lines)
+
+
+def _time_spent(v: dict[str, Any]) -> list[str]:
+    """Where the robot time went, per episode: by node, then the motions of the stepping skills."""
+    by_node, by_motion = (v.get(key) or {} for key in LEDGER_KEYS)
+    total = sum(by_node.values())
+    if not total:
+        return []
+    lines = ["| where the robot time went (mean per episode) | s | share |", "|---|---|---|"]
+    lines += [f"| {node} | {t:.1f} | {100 * t / total:.0f} % |" for node, t in by_node.items()]
+    lines += ["", "| the sweeps' and localization's motions (mean per episode) | s | share |"]
+    lines.append("|---|---|---|")
+    top = list(by_motion.items())[:TOP_MOTIONS]
+    lines += [f"| {motion} | {t:.1f} | {100 * t / total:.0f} % |" for motion, t in top]
+    return [*lines, ""]
 
 
 def plot(summary: dict[str, Any], path: Path) -> None:

@@ -78,7 +78,7 @@ from skills.motion.obstacles import bin_obstacles, standing_room, table_obstacle
 from skills.motion.planner import PlanResult, plan, plan_to_pose
 from skills.motion.poses import down_pose
 from skills.motion.timing import JointTrajectory
-from skills.move import still_moving
+from skills.move import motion_kind, still_moving
 from skills.probe import Support
 from skills.probe_guards import with_push, with_taxels
 from skills.sweep import timed
@@ -132,6 +132,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         self._hold_until = 0.0
         self._held: list[np.ndarray] = []
         self._motion_id = -1
+        self.motion_kind: str | None = None  # what the robot time goes to (`tasks.time_ledger`)
         self._result: _Result | None = None
         self._finger_on_top: np.ndarray | None = None  # where the last straddle's descent met a top
         self._held_ahead: tuple[float, float] | None = None  # a finger's outer face held back there
@@ -488,11 +489,13 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
             self._hold_until = robot.time + self._step.seconds
             self._held = []
             self.feedback_message = self._step.what
+            self.motion_kind = motion_kind(self._step.what)
             return True
         if isinstance(self._step, _Grip):
             robot.set_gripper(self._step.width)
             self._grip_since = robot.time
             self.feedback_message = self._step.what
+            self.motion_kind = motion_kind(self._step.what)
             return True
         step = self._step
         path = np.vstack([robot.commanded_q, step.path[1:]]) if len(step.path) > 1 else step.path
@@ -511,6 +514,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
             guard = with_push(guard, tcp[:3, :3].T @ step.against)
         self._motion_id = robot.execute(trajectory, guard)
         self.feedback_message = step.what
+        self.motion_kind = motion_kind(step.what)
         return True
 
     def _rest_taxels(self, snap: Snapshot | None = None) -> np.ndarray:

@@ -179,3 +179,37 @@ def test_the_record_says_what_the_robot_was_doing_when_an_object_fell(tmp_path):
     assert can["toppled"] and can["toppled_during"] == "Knock Over"
     assert 20 / 60 < can["toppled_at_s"] < 40 / 60
     assert can["broken_at_s"] is None and "broken_during" not in can
+
+
+class _Moves(_Ticks):
+    """A stepping skill's stand-in: "out" for its first ten ticks, then "back"."""
+
+    def update(self) -> Status:
+        self.motion_kind = "out" if self.count < 10 else "back"
+        return super().update()
+
+
+def test_the_record_charges_robot_time_to_the_leaf_and_the_motion_that_spent_it(tmp_path):
+    def build(scenario, workcell):
+        return py_trees.composites.Sequence(
+            "Steps", memory=True, children=[_Ticks("Wait", 10), _Moves("Move", 20)]
+        )
+
+    registry.TASKS["moves"] = registry.Task(
+        "moves", "waits, moves", build, lambda *a: ("success", "", {}), "/m"
+    )
+    try:
+        record = run_episode(_scenario(tmp_path, task="moves"))
+    finally:
+        del registry.TASKS["moves"]
+    # Wait runs ticks 1-10, Move ticks 10-29 (it starts on the tick Wait ends); each control
+    # period goes to the leaf running after its tick: Wait 9, Move 19 (10 out, 9 back), the
+    # last period (the tree done) to none.
+    period = 1 / 60
+    assert record["robot_time_s"] == pytest.approx(29 * period, abs=1e-3)
+    assert record["robot_time_by_node_s"] == pytest.approx(
+        {"Wait": 9 * period, "Move": 19 * period}, abs=0.01
+    )
+    assert record["robot_time_by_motion_s"] == pytest.approx(
+        {"Move: out": 10 * period, "Move: back": 9 * period}, abs=0.01
+    )

@@ -66,6 +66,33 @@ def test_the_summary_counts_what_the_robot_was_doing_when_objects_fell() -> None
     assert "| toppled during Sweep | 2 |" in markdown(summary)
 
 
+def test_the_summary_says_where_the_robot_time_went_per_episode() -> None:
+    records = [
+        {
+            "variant": "haptic",
+            "outcome": "success",
+            "robot_time_by_node_s": {"Localize": 60.0, "Sweep": 30.0},
+            "robot_time_by_motion_s": {"Localize: probe": 20.0, "Sweep: lower": 10.0},
+        },
+        {
+            "variant": "haptic",
+            "outcome": "success",
+            "robot_time_by_node_s": {"Localize": 40.0, "Carry To Bin": 10.0},
+            "robot_time_by_motion_s": {"Localize: probe": 30.0},
+        },
+    ]
+    summary = summarize(records, "three", ["haptic"])
+    haptic = summary["variants"]["haptic"]
+    # The mean per episode, an episode without a node counting as none of it; largest first.
+    assert haptic["robot_time_by_node_s"] == {"Localize": 50.0, "Sweep": 15.0, "Carry To Bin": 5.0}
+    assert list(haptic["robot_time_by_motion_s"].items()) == [
+        ("Localize: probe", 25.0),
+        ("Sweep: lower", 5.0),
+    ]
+    text = markdown(summary)
+    assert "| Localize | 50.0 | 71 % |" in text and "| Localize: probe | 25.0 | 36 % |" in text
+
+
 def test_parallel_set_gives_the_serial_records(scenario_file: Path, tmp_path: Path) -> None:
     serial = run_trials(scenario_file, 2, tmp_path / "serial", workers=0)
     parallel = run_trials(scenario_file, 2, tmp_path / "parallel", workers=2)

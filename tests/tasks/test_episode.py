@@ -7,8 +7,10 @@ import pytest
 from py_trees.common import Status
 
 from robots.robot import PhysicsError
+from tasks import episode as episode_module
 from tasks import registry
 from tasks.episode import run_episode
+from tasks.time_ledger import TimeLedger
 from worlds.scenario import load_scenario
 
 SMALL = """
@@ -213,3 +215,23 @@ def test_the_record_charges_robot_time_to_the_leaf_and_the_motion_that_spent_it(
     assert record["robot_time_by_motion_s"] == pytest.approx(
         {"Move: out": 10 * period, "Move: back": 9 * period}, abs=0.01
     )
+
+
+def test_the_time_ledger_only_reads_the_tree(tmp_path, monkeypatch):
+    scenario = _scenario(tmp_path)
+    counted = run_episode(scenario)
+
+    class _Blind(TimeLedger):  # visits nothing: an episode as it would be without a ledger
+        def run(self, behaviour) -> None:
+            pass
+
+        def finalise(self) -> None:
+            pass
+
+    monkeypatch.setattr(episode_module, "TimeLedger", _Blind)
+    uncounted = run_episode(scenario)
+    assert uncounted["robot_time_by_node_s"] == {} and counted["robot_time_by_node_s"]
+    spent = ("wall_time_s", "robot_time_by_node_s", "robot_time_by_motion_s")
+    assert {k: v for k, v in counted.items() if k not in spent} == {
+        k: v for k, v in uncounted.items() if k not in spent
+    }

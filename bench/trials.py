@@ -7,7 +7,8 @@ prints, per variant: objects binned with the 95 % Wilson interval, grasp success
 attempt, the median robot time per binned object, fragile objects broken, objects
 toppled, and the median real-time factor of an episode (robot time / its wall time in
 its worker); then the elapsed wall time of the whole set, and the haptic / blind ratio
-of robot time per object (the seed: blind only 6.5 % faster). Last, one
+of robot time per object (the seed: blind only 6.5 % faster), and per variant where the
+robot time went (the mean per episode by node and by motion, as in summary.md). Last, one
 machine-readable line:
 
     haptic_success=0.95 haptic_s_per_object=58 blind_success=0.80 blind_s_per_object=61 \
@@ -33,6 +34,11 @@ def _pct(value: float | None) -> str:
 
 def _num(value: float | None, digits: int = 1) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _spent(seconds: dict[str, float] | None, top: int = 6) -> str:
+    """The largest entries of a summary's time ledger: "Localize 122.6 s, Sweep 91.4 s, ..."."""
+    return ", ".join(f"{what} {t:.1f} s" for what, t in list((seconds or {}).items())[:top]) or "-"
 
 
 def main() -> None:
@@ -65,6 +71,9 @@ def main() -> None:
             f"{v['fragile_broken']}/{v['fragile_objects']}; toppled {v['toppled']}; "
             f"episode {factors[name]:.1f}x real time (median, one worker each)"
         )
+    for name, v in variants.items():
+        print(f"{name:>7}: robot time per episode (mean) by node: {_spent(v.get('robot_time_by_node_s'))}")
+        print(f"{'':>7}  by motion: {_spent(v.get('robot_time_by_motion_s'))}")
     print(
         f"{len(result.records)} episodes on {args.workers} workers in {elapsed / 60:.1f} min "
         f"(wrote {out}/summary.md)"

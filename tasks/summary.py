@@ -121,7 +121,6 @@ def summarize_variant(records: list[dict[str, Any]]) -> dict[str, Any]:
         **{
             key: {k: round(v / len(records), 2) for k, v in counter.most_common()}
             for key, counter in spent.items()
-            if records
         },
     }
 

@@ -485,17 +485,15 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         if self._step is None:
             return False
         robot = self._robot
+        self.feedback_message = self._step.what
+        self.motion_kind = motion_kind(self._step.what)
         if isinstance(self._step, _Hold):
             self._hold_until = robot.time + self._step.seconds
             self._held = []
-            self.feedback_message = self._step.what
-            self.motion_kind = motion_kind(self._step.what)
             return True
         if isinstance(self._step, _Grip):
             robot.set_gripper(self._step.width)
             self._grip_since = robot.time
-            self.feedback_message = self._step.what
-            self.motion_kind = motion_kind(self._step.what)
             return True
         step = self._step
         path = np.vstack([robot.commanded_q, step.path[1:]]) if len(step.path) > 1 else step.path
@@ -513,8 +511,6 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
             tcp = self._tcp(start)
             guard = with_push(guard, tcp[:3, :3].T @ step.against)
         self._motion_id = robot.execute(trajectory, guard)
-        self.feedback_message = step.what
-        self.motion_kind = motion_kind(step.what)
         return True
 
     def _rest_taxels(self, snap: Snapshot | None = None) -> np.ndarray:

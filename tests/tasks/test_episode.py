@@ -35,6 +35,17 @@ def _strip_wall(record: dict) -> dict:
     return {k: v for k, v in record.items() if k != "wall_time_s"}
 
 
+def _run_tree(tmp_path, build) -> dict:
+    """The record of an episode of the small scenario whose task is the tree `build` makes."""
+    registry.TASKS["steps"] = registry.Task(
+        "steps", "a test's tree", build, lambda *a: ("success", "", {}), "/s"
+    )
+    try:
+        return run_episode(_scenario(tmp_path, task="steps"))
+    finally:
+        del registry.TASKS["steps"]
+
+
 def test_same_seed_same_record_bit_for_bit(tmp_path):
     scenario = _scenario(tmp_path)
     first, second = run_episode(scenario), run_episode(scenario)
@@ -68,14 +79,7 @@ class _Explode(py_trees.behaviour.Behaviour):
     ],
 )
 def test_a_crash_or_nan_ends_the_episode_with_its_reason(tmp_path, error, reason):
-    task = registry.Task(
-        "explode", "raises", lambda s, w: _Explode(error), lambda *a: ("success", "", {}), "/x"
-    )
-    registry.TASKS["explode"] = task
-    try:
-        record = run_episode(_scenario(tmp_path, task="explode"))
-    finally:
-        del registry.TASKS["explode"]
+    record = _run_tree(tmp_path, lambda scenario, workcell: _Explode(error))
     assert record["outcome"] == "error" and record["reason"].startswith(reason)
     assert record["objects"][0]["name"] == "can"  # the judge still reported
 
@@ -170,13 +174,7 @@ def test_the_record_says_what_the_robot_was_doing_when_an_object_fell(tmp_path):
             ],
         )
 
-    registry.TASKS["knock"] = registry.Task(
-        "knock", "tips the can", build, lambda *a: ("success", "", {}), "/k"
-    )
-    try:
-        record = run_episode(_scenario(tmp_path, task="knock"))
-    finally:
-        del registry.TASKS["knock"]
+    record = _run_tree(tmp_path, build)
     (can,) = record["objects"]
     assert can["toppled"] and can["toppled_during"] == "Knock Over"
     assert 20 / 60 < can["toppled_at_s"] < 40 / 60
@@ -197,13 +195,7 @@ def test_the_record_charges_robot_time_to_the_leaf_and_the_motion_that_spent_it(
             "Steps", memory=True, children=[_Ticks("Wait", 10), _Moves("Move", 20)]
         )
 
-    registry.TASKS["moves"] = registry.Task(
-        "moves", "waits, moves", build, lambda *a: ("success", "", {}), "/m"
-    )
-    try:
-        record = run_episode(_scenario(tmp_path, task="moves"))
-    finally:
-        del registry.TASKS["moves"]
+    record = _run_tree(tmp_path, build)
     # Wait runs ticks 1-10, Move ticks 10-29 (it starts on the tick Wait ends); each control
     # period goes to the leaf running after its tick: Wait 9, Move 19 (10 out, 9 back), the
     # last period (the tree done) to none.

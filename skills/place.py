@@ -2,8 +2,8 @@
 
 The bin's place is known (the workcell), so the carry is planned, not felt: up to a
 height where the hanging object clears the bin's walls and every other hypothesis,
-across to a slot above the bin (slots spread along the bin so objects do not land
-on each other), straight down to just above the floor, open. The release is
+across to a slot above the bin (a grid of slots over the bin's floor, taken in turn,
+so objects do not land on each other), straight down to just above the floor, open. The release is
 confirmed by touch, not assumed: the finger pads back at their rest reading and
 the weight gone from the wrist. Then the tool retreats straight up. Whether the
 object is in the bin is the judge's to say.
@@ -45,8 +45,11 @@ class PlaceParams(BaseModel):
     release_gap_m: float = Field(0.02, ge=0.0)
     """The object's bottom this far above the bin floor when the fingers open."""
     slots: int = Field(3, ge=1)
-    """Places along the bin's longer side, used in turn."""
+    """Places along the bin's longer side, in each row."""
+    rows: int = Field(2, ge=1)
+    """Rows of them across its shorter side: with the defaults, six objects stand apart."""
     slot_margin_m: float = Field(0.075, ge=0.0)
+    """Slot centres this far inside the bin's inner walls."""
     carry_speed: float = Field(0.8, gt=0.0, le=1.0)
     carry_smoothness: float = Field(0.7, gt=0.0, le=1.0)
     """Acceleration (and, squared, jerk) limits of the carry as a fraction of the arm's."""
@@ -63,16 +66,30 @@ class PlaceParams(BaseModel):
 
 
 def bin_slot(workcell: Workcell, index: int, params: PlaceParams) -> tuple[float, float]:
-    """The xy of slot ``index`` (cycled): spread along the bin's longer inner side."""
+    """The xy of slot ``index``: a grid of `slots` along the bin's longer inner side by `rows`
+    across it, cycled once every slot is taken.
+
+    The row furthest from the robot fills first: an object for a nearer row is then never
+    reached past the ones standing in the bin. Within a row the middle first, then the sides:
+    the first object lands where there is most room.
+    """
     (bx, by), (sx, sy, _) = workcell.bin_position, workcell.bin_size
     long_x = sx >= sy
-    inner = (sx if long_x else sy) - 2 * workcell.bin_wall
-    half = max(0.0, inner / 2 - params.slot_margin_m)
-    # The middle first, then the sides: the first object lands where there is most room.
-    order = sorted(range(params.slots), key=lambda i: abs(i - (params.slots - 1) / 2))
-    k = order[index % params.slots]
-    offset = 0.0 if params.slots == 1 else -half + 2 * half * k / (params.slots - 1)
-    return (bx + offset, by) if long_x else (bx, by + offset)
+    along = _spread(sx if long_x else sy, workcell.bin_wall, params.slot_margin_m, params.slots)
+    across = _spread(sy if long_x else sx, workcell.bin_wall, params.slot_margin_m, params.rows)
+    columns = sorted(range(params.slots), key=lambda i: abs(i - (params.slots - 1) / 2))
+    axis = np.array([0.0, 1.0] if long_x else [1.0, 0.0])  # across the bin
+    # Furthest from the robot's base first (the base stands at the origin).
+    rows = sorted(range(params.rows), key=lambda j: -abs(float(np.array([bx, by]) @ axis + across[j])))
+    row, column = divmod(index % (params.slots * params.rows), params.slots)
+    a, c = along[columns[column]], across[rows[row]]
+    return (bx + a, by + c) if long_x else (bx + c, by + a)
+
+
+def _spread(size: float, wall: float, margin: float, n: int) -> list[float]:
+    """n offsets from the bin's middle, evenly from `margin` inside one inner wall to the other."""
+    half = max(0.0, (size - 2 * wall) / 2 - margin)
+    return [0.0] if n == 1 else [-half + 2 * half * k / (n - 1) for k in range(n)]
 
 
 def carry_height(workcell: Workcell, plan: GraspPlan, others_tops: list[float], params: PlaceParams) -> float:

@@ -434,13 +434,16 @@ def evaluate(
     log: GraspLog | None = results.get("log")
     objects = verdict["objects"]
     binned = sum(o["in_bin"] for o in objects)
-    # What became of each object left on the table: the latest look's failures first, then
-    # objects no look found (the judge's count of objects not in the bin decides how many).
+    # What became of each object not in the bin: the latest look's failures first, then objects
+    # the robot let go of in the bin that the judge finds outside it, then objects no look found
+    # (the judge's count of objects not in the bin decides how many).
     failures = [
         {"hypothesis": r["hypothesis"], "reason": r["failures"][-1] if r["failures"] else "unknown"}
         for r in [*reversed(last), *first]
         if not r["cleared"]
     ]
+    outside = max(0, sum(bool(r["cleared"]) for r in per_object) - binned)
+    failures += [{"hypothesis": None, "reason": "Place In Bin: released, but not in the bin"}] * outside
     left = len(objects) - binned
     failures = failures[:left] + [{"hypothesis": None, "reason": "Explore: object not found"}] * max(
         0, left - len(failures)

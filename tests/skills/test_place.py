@@ -5,7 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import py_trees
-from py_trees.common import Status
+import pybullet as pb
+import pytest
+from py_trees.common import Access, Status
 
 from skills.grasp import _GraspBehaviour, grasp_sequence
 from skills.grasp_plan import GraspParams
@@ -36,15 +38,49 @@ def test_a_held_can_lands_in_the_bin_and_the_release_is_felt(tmp_path: Path) -> 
     assert [e["event"] for e in out.events][-1] == "released"
 
 
-def test_bin_slots_spread_along_the_longer_side_middle_first() -> None:
+def test_bin_slots_are_a_grid_far_row_first_middle_first() -> None:
     cell = Workcell(
         (0.45, 0.0), (1.2, 0.9), 0.0, (-0.1, 0.8), (0.4, 0.3, 0.15), 0.01, (0.45, 1.0), (-0.45, 0.45)
     )
-    slots = [bin_slot(cell, k, PlaceParams()) for k in range(4)]
-    assert slots[0] == (-0.1, 0.8)
-    assert {round(s[0], 3) for s in slots[1:3]} == {round(-0.1 - 0.115, 3), round(-0.1 + 0.115, 3)}
-    assert all(s[1] == 0.8 for s in slots)
-    assert slots[3] == slots[0]
+    slots = [bin_slot(cell, k, PlaceParams()) for k in range(7)]
+    far, near = 0.865, 0.735  # 7.5 cm inside the inner walls (0.66 and 0.94); the base at the origin
+    assert [round(y, 3) for _, y in slots[:6]] == [far] * 3 + [near] * 3
+    middle_first = [-0.1, -0.1 - 0.115, -0.1 + 0.115]
+    assert [round(x, 3) for x, _ in slots[:6]] == [round(x, 3) for x in middle_first * 2]
+    assert len(set(slots[:6])) == 6 and slots[6] == slots[0]  # cycled only once all six are taken
+    # One row: the bin's middle line, as the seed's three slots were.
+    one_row = [bin_slot(cell, k, PlaceParams(rows=1)) for k in range(4)]
+    assert [y for _, y in one_row] == [0.8] * 4 and one_row[3] == one_row[0]
+
+
+def _stand_in_slots(episode, count: int) -> None:
+    """Cans standing in the bin's first `count` slots, and the blackboard saying so."""
+    cell = workcell(episode.scenario)
+    client = episode.client
+    for k in range(count):
+        x, y = bin_slot(cell, k, PlaceParams())
+        shape = client.createCollisionShape(pb.GEOM_CYLINDER, radius=0.035, height=0.2)
+        z = cell.table_height + cell.bin_wall + 0.1
+        client.createMultiBody(0.25, shape, basePosition=(x, y, z))
+    bb = py_trees.blackboard.Client(name="bin so far")
+    bb.register_key("/grasp/placed", Access.WRITE)
+    bb.set("/grasp/placed", count)
+
+
+def test_a_fourth_object_stands_beside_the_first_three_not_on_one(tmp_path: Path) -> None:
+    """Four objects cleared from a table: the fourth went back to the middle slot, onto the
+    first, and stood on it above the bin's rim (every explore_four table failed that way)."""
+
+    def three_in_the_bin(episode) -> None:
+        _stand_in_slots(episode, 3)
+
+    out = run_skills(one_object_scenario(tmp_path, CAN), _pick_and_place, setup=three_in_the_bin, max_s=60.0)
+    assert out.status == Status.SUCCESS, out.reason
+    can = out.verdict["objects"][0]
+    assert can["in_bin"] and not can["toppled"], can
+    assert out.events[-1]["event"] == "released" and out.events[-1]["slot"] == 3
+    # On the bin's floor, not on another object.
+    assert can["position"][2] == pytest.approx(0.01 + 0.1, abs=0.01), can["position"]
 
 
 def _pick_and_place(cell):

@@ -9,7 +9,7 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from tasks.clear_table import Attempts, ForEachObject
+from tasks.clear_table import Attempts, ForEachObject, evaluate
 from tasks.episode import Episode, run_episode, workcell
 from tasks.registry import get_task, task_names
 from worlds.scenario import SCENARIO_DIR, load_scenario
@@ -51,6 +51,29 @@ def test_a_budget_spent_keeps_the_report_of_what_the_tree_did_until_then(tmp_pat
     assert record["robot_time_s"] == pytest.approx(60.0, abs=0.05)
     assert "sweep" in record["phases_s"] and record["contacts"]
     assert record["object_results"] == [] and not record["objects"][0]["in_bin"]
+
+
+def _report(objects_in_bin: list[bool], cleared: list[bool]) -> tuple[str, str, dict]:
+    """clear_table's verdict on a judge's objects and the robot's own per-hypothesis results."""
+    objects = [{"name": f"o{k}", "in_bin": b, "broken": False} for k, b in enumerate(objects_in_bin)]
+    results = [
+        {"hypothesis": f"h{k}", "cleared": c, "attempts": 1, "failures": [] if c else ["Descend To Grasp"]}
+        for k, c in enumerate(cleared)
+    ]
+    return evaluate({"objects": objects}, {"object_results": results}, Status.SUCCESS)
+
+
+def test_each_object_left_out_of_the_bin_is_explained_once() -> None:
+    """The robot's own failures first; an object it let go of in the bin that the judge finds
+    outside it (four objects, three slots: the fourth stood on the first) is said so, not
+    reported as never found; only what is left was not found."""
+    _, reason, extra = _report([True, True, True, False], [True, True, True, True])
+    assert extra["failures"] == [{"hypothesis": None, "reason": "Place In Bin: released, but not in the bin"}]
+    assert reason.startswith("Place In Bin: released, but not in the bin (o3 not in the bin)")
+    _, _, extra = _report([True, False, False], [True, False])
+    assert [f["reason"] for f in extra["failures"]] == ["Descend To Grasp", "Explore: object not found"]
+    outcome, _, extra = _report([True, True], [True, True])
+    assert outcome == "success" and extra["failures"] == []
 
 
 def test_the_tree_reads_like_the_task() -> None:

@@ -62,7 +62,8 @@ def line_number(path: Path, needle: str) -> int:
 
 def test_the_expected_scenarios_are_shipped() -> None:
     names = {p.name for p in shipped_scenario_paths()}
-    assert {"default.yaml", "three_objects.yaml", "explore.yaml", "fragile.yaml"} <= names
+    expected = {"default.yaml", "three_objects.yaml", "four_objects.yaml", "explore.yaml", "fragile.yaml"}
+    assert expected <= names
     assert default_scenario_path() in shipped_scenario_paths()
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -174,13 +175,19 @@ def start_episode(scenario: Scenario, seed: int, gui: bool = False) -> Episode:
 
 
 def run_episode(
-    scenario: Scenario, variant: str | None = None, seed: int | None = None, gui: bool = False
+    scenario: Scenario,
+    variant: str | None = None,
+    seed: int | None = None,
+    gui: bool = False,
+    started: Callable[[Episode], None] | None = None,
 ) -> dict[str, Any]:
     """Run one episode to its end and return its record (JSON-ready).
 
     Never raises for what can go wrong inside an episode: a physics blow-up, a
     crash in a skill, an unplaceable world or the budget running out end the
     episode with outcome `error` or `failure` and the reason recorded.
+    `started(episode)`, if given, runs once the episode is built, before its first tick
+    (a benchmark's look inside: `bench/episode_speed.py` times the physics steps).
     """
     wall_start = time.perf_counter()
     scenario = scenario.with_variant(variant)
@@ -195,6 +202,8 @@ def run_episode(
     episode: Episode | None = None
     try:
         episode = start_episode(scenario, seed, gui)
+        if started is not None:
+            started(episode)
         status = Status.RUNNING
         budget = scenario.budget.robot_time_s
         while status in (Status.RUNNING, Status.INVALID):

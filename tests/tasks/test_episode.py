@@ -56,6 +56,16 @@ def test_same_seed_same_record_bit_for_bit(tmp_path):
     assert other["objects"][0]["initial_position"] != first["objects"][0]["initial_position"]
 
 
+def test_started_sees_the_built_episode_before_its_first_tick(tmp_path):
+    """The benchmarks' look inside: called once, with the world and tree built and nothing run;
+    looking changes nothing (the skin check's record is the same without it)."""
+    scenario = _scenario(tmp_path, budget=2)
+    seen = []
+    looked = run_episode(scenario, started=lambda e: seen.append((e.robot.time, e.tree.count, e.seed)))
+    assert seen == [(0.0, 0, 3)]
+    assert _strip_wall(looked) == _strip_wall(run_episode(scenario))
+
+
 def test_budget_spent_is_a_recorded_failure(tmp_path):
     record = run_episode(_scenario(tmp_path, budget=2))
     assert record["outcome"] == "failure" and record["reason"].startswith("budget")

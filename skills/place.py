@@ -17,6 +17,7 @@ import numpy as np
 from py_trees.common import Access
 from pydantic import BaseModel, ConfigDict, Field
 
+from robots import model as rm
 from robots.kinematics import ik, tool_pose, tool_y_yaw
 from skills.grasp import GRIP_FORCE_FLOOR, WRIST_TOUCH_N, Grip, _GraspBehaviour, vertical_load
 from skills.grasp_motion import StepFailedError, Steps
@@ -31,6 +32,7 @@ CARRY_GUARD = GuardSpec(pads=tuple(range(10)))
 CARRY_RESUMES = 2  # a carry a pad blip stopped goes on from where it stands, this many times
 BLIP_WAIT_S = 0.2  # standing still this long, a touch that is not there any more was a blip
 RELEASE_RISE_M = 0.02  # up off a touch the lowering stopped on, before the release is checked
+WALL_GAP_M = 0.005  # open fingers keep this far inside the bin's walls, where a slot had to move
 
 
 class PlaceParams(BaseModel):
@@ -92,6 +94,30 @@ def _spread(size: float, wall: float, margin: float, n: int) -> list[float]:
     return [0.0] if n == 1 else [-half + 2 * half * k / (n - 1) for k in range(n)]
 
 
+def clear_of_walls(
+    workcell: Workcell, slot: tuple[float, float], closing_yaw: float, opening: float
+) -> tuple[float, float]:
+    """The slot, moved towards the bin's middle only as far as fingers open to `opening` (closing
+    along `closing_yaw`) need to stay inside its inner walls, with WALL_GAP_M to spare.
+
+    A wide object held wide (four_objects' blind seed 306: a can gripped at 11.9 cm) would
+    otherwise bring a finger down onto the wall of a slot by it.
+    """
+    u = np.array([np.cos(closing_yaw), np.sin(closing_yaw)])
+    v = np.array([-u[1], u[0]])
+    out, side = opening / 2 + rm.FINGER_THICKNESS, rm.FINGER_SIZE[0] / 2
+    corners = [a * out * u + b * side * v for a in (1, -1) for b in (1, -1)]  # the fingers' outer ones
+    reach = np.abs(corners).max(axis=0)  # per world axis, from the fingers' centre
+    centre = np.array(workcell.bin_position)
+    inner = np.array(workcell.bin_size[:2]) / 2 - workcell.bin_wall
+    offset = np.array(slot) - centre
+    room = inner - reach  # how far off the middle the fingers' centre may stand, per axis
+    if np.all(np.abs(offset) <= room):
+        return slot
+    moved = centre + np.clip(offset, -np.maximum(room - WALL_GAP_M, 0.0), np.maximum(room - WALL_GAP_M, 0.0))
+    return float(moved[0]), float(moved[1])
+
+
 def carry_height(workcell: Workcell, plan: GraspPlan, others_tops: list[float], params: PlaceParams) -> float:
     """TCP height for the carry: the hanging object clears the bin and every other hypothesis."""
     z0 = workcell.table_height
@@ -120,6 +146,10 @@ class _PlaceBehaviour(_GraspBehaviour):
         tops = [z0 + h.height for h in self.others() if h.name != grasp.target.name]
         return carry_height(self.workcell, grasp, tops, self.place)
 
+    def release_opening(self, grasp: GraspPlan, width: float) -> float:
+        """How wide fingers holding at `width` open to let go: a little wider, within the plan's."""
+        return min(width + self.place.open_extra_m, grasp.opening)
+
     def carry_model(self):
         grasp: GraspPlan = self.bb.plan
         return collision_model(
@@ -142,10 +172,16 @@ class CarryToBin(_PlaceBehaviour):
                 model, up, self.place.lift_speed_m_s, None, width, "lift to carry height"
             )
         index = int(self.bb.get("placed") or 0) if self.bb.exists("placed") else 0
-        slot = bin_slot(self.workcell, index, self.place)
         # The tool keeps its yaw in the world all the way: a held object that turned with the base
         # would spin between the pads, and a spinning contact is one the simulation squeezes hard.
         closing = tool_y_yaw(self.robot.commanded_q)
+        grasp: GraspPlan = self.bb.plan
+        slot = bin_slot(self.workcell, index, self.place)
+        opening = self.release_opening(grasp, self.snap.gripper_width)
+        placed_at = clear_of_walls(self.workcell, slot, closing, opening)
+        if placed_at != slot:
+            self.log.note(self.snap.time, "slot moved in from the bin's walls", slot=index)
+        slot = placed_at
         above = down_pose((slot[0], slot[1], z_carry), closing)
         q_ref = reference_q(slot)
         q_ref[5] = self.robot.commanded_q[5] + (q_ref[0] - self.robot.commanded_q[0])
@@ -236,7 +272,7 @@ class LowerIntoBin(_PlaceBehaviour):
             model, down, self.place.lower_speed_m_s, guard, width + 0.01, "lower into bin"
         )
         grip.holding = False
-        open_to = min(width + self.place.open_extra_m, grasp.opening)
+        open_to = self.release_opening(grasp, width)
         yield from self.gripper(open_to, GRIP_FORCE_FLOOR, 0.16)
         # The slot is taken from here on, whatever the release check says: a next object
         # lowered onto this one would fall off it and out of the bin.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import py_trees
@@ -9,9 +10,10 @@ import pybullet as pb
 import pytest
 from py_trees.common import Access, Status
 
+from robots import model as rm
 from skills.grasp import _GraspBehaviour, grasp_sequence
 from skills.grasp_plan import GraspParams
-from skills.place import PlaceParams, bin_slot, place_sequence
+from skills.place import PlaceParams, bin_slot, clear_of_walls, place_sequence
 from skills.verify import VerifyGrasp
 from skills.workcell import Workcell
 from tasks.episode import workcell
@@ -81,6 +83,37 @@ def test_a_fourth_object_stands_beside_the_first_three_not_on_one(tmp_path: Path
     assert out.events[-1]["event"] == "released" and out.events[-1]["slot"] == 3
     # On the bin's floor, not on another object.
     assert can["position"][2] == pytest.approx(0.01 + 0.1, abs=0.01), can["position"]
+
+
+def test_a_wide_object_is_let_go_clear_of_the_walls_by_a_side_slot(tmp_path: Path) -> None:
+    """A 12 cm tub (the size class's widest) held 12 cm wide, for slot 1 (by the bin's end wall
+    and its far wall): lowered there, a finger would meet a wall (as four_objects' blind seed
+    306's can, gripped at 11.9 cm, did), so the slot moves in."""
+    tub = "{name: tub, shape: cylinder, radius: 0.06, height: 0.15, mass: 0.3}"
+
+    def one_in_the_bin(episode) -> None:
+        bb = py_trees.blackboard.Client(name="bin so far")
+        bb.register_key("/grasp/placed", Access.WRITE)
+        bb.set("/grasp/placed", 1)
+
+    out = run_skills(one_object_scenario(tmp_path, tub), _pick_and_place, setup=one_in_the_bin, max_s=60.0)
+    assert out.status == Status.SUCCESS, out.reason
+    assert out.verdict["objects"][0]["in_bin"]
+    events = [e["event"] for e in out.events]
+    assert "slot moved in from the bin's walls" in events and events[-1] == "released"
+
+
+def test_slots_move_in_only_as_far_as_open_fingers_need() -> None:
+    cell = Workcell(
+        (0.45, 0.0), (1.2, 0.9), 0.0, (-0.1, 0.8), (0.4, 0.3, 0.15), 0.01, (0.45, 1.0), (-0.45, 0.45)
+    )
+    side = bin_slot(cell, 2, PlaceParams())  # 11.5 cm from the middle along x, 4 + 7.5 cm from the walls
+    assert clear_of_walls(cell, side, 0.0, 0.10) == side  # three_objects' widest grip, opened
+    x, y = clear_of_walls(cell, side, 0.0, 0.15)  # closing along x: only x moves
+    finger = 0.15 / 2 + rm.FINGER_THICKNESS
+    assert y == side[1] and x + finger == pytest.approx(-0.1 + 0.19 - 0.005)
+    x, y = clear_of_walls(cell, side, math.pi / 2, 0.15)  # along y: the far wall
+    assert x == side[0] and y + finger == pytest.approx(0.8 + 0.14 - 0.005)
 
 
 def _pick_and_place(cell):

@@ -21,7 +21,14 @@ from robots import model as rm
 from robots.kinematics import ik, tool_pose, tool_y_yaw
 from skills.grasp import GRIP_FORCE_FLOOR, WRIST_TOUCH_N, Grip, _GraspBehaviour, vertical_load
 from skills.grasp_motion import StepFailedError, Steps
-from skills.grasp_plan import GraspParams, GraspPlan, collision_model, down_pose, reference_q
+from skills.grasp_plan import (
+    BODY_ABOVE_TCP,
+    GraspParams,
+    GraspPlan,
+    collision_model,
+    down_pose,
+    reference_q,
+)
 from skills.grasp_state import finger_forces
 from skills.guards import GuardSpec
 from skills.motion.planner import plan as plan_joints
@@ -95,24 +102,30 @@ def _spread(size: float, wall: float, margin: float, n: int) -> list[float]:
 
 
 def clear_of_walls(
-    workcell: Workcell, slot: tuple[float, float], closing_yaw: float, opening: float
+    workcell: Workcell, slot: tuple[float, float], closing_yaw: float, opening: float, body: bool = False
 ) -> tuple[float, float]:
     """The slot, moved towards the bin's middle only as far as fingers open to `opening` (closing
-    along `closing_yaw`) need to stay inside its inner walls, with WALL_GAP_M to spare.
+    along `closing_yaw`) need to stay inside its inner walls, with WALL_GAP_M to spare; `body`:
+    the gripper's body, with pad 10 round it, comes down below the rim too (a short object).
 
     A wide object held wide (four_objects' blind seed 306: a can gripped at 11.9 cm) would
-    otherwise bring a finger down onto the wall of a slot by it.
+    otherwise bring a finger down onto the wall of a slot by it, and a short one (seed 318's
+    10 cm carton) the body, 15 cm long along the closing axis, onto the far wall.
     """
     u = np.array([np.cos(closing_yaw), np.sin(closing_yaw)])
     v = np.array([-u[1], u[0]])
     out, side = opening / 2 + rm.FINGER_THICKNESS, rm.FINGER_SIZE[0] / 2
-    corners = [a * out * u + b * side * v for a in (1, -1) for b in (1, -1)]  # the fingers' outer ones
-    reach = np.abs(corners).max(axis=0)  # per world axis, from the fingers' centre
+    halves = [(out, side)]  # the fingers' outer faces
+    if body:
+        bx, by, _ = rm.GRIPPER_BODY_SIZE
+        halves.append((by / 2 + rm.PAD_THICKNESS, bx / 2 + rm.PAD_THICKNESS))
+    corners = [a * h_u * u + b * h_v * v for h_u, h_v in halves for a in (1, -1) for b in (1, -1)]
+    reach = np.abs(corners).max(axis=0)  # per world axis, from the tool's centre
     centre = np.array(workcell.bin_position)
     inner = np.array(workcell.bin_size[:2]) / 2 - workcell.bin_wall
     offset = np.array(slot) - centre
     room = inner - reach  # how far off the middle the fingers' centre may stand, per axis
-    if np.all(np.abs(offset) <= room):
+    if np.all(np.abs(offset) <= room - 1e-3):  # a millimetre to spare: no contact at all
         return slot
     moved = centre + np.clip(offset, -np.maximum(room - WALL_GAP_M, 0.0), np.maximum(room - WALL_GAP_M, 0.0))
     return float(moved[0]), float(moved[1])
@@ -146,6 +159,11 @@ class _PlaceBehaviour(_GraspBehaviour):
         tops = [z0 + h.height for h in self.others() if h.name != grasp.target.name]
         return carry_height(self.workcell, grasp, tops, self.place)
 
+    def release_z(self, grasp: GraspPlan) -> float:
+        """The TCP's height where the fingers open: the object's bottom just above the bin floor."""
+        z0 = self.workcell.table_height
+        return z0 + self.workcell.bin_wall + grasp.hang_below_tcp + self.place.release_gap_m
+
     def release_opening(self, grasp: GraspPlan, width: float) -> float:
         """How wide fingers holding at `width` open to let go: a little wider, within the plan's."""
         return min(width + self.place.open_extra_m, grasp.opening)
@@ -178,7 +196,9 @@ class CarryToBin(_PlaceBehaviour):
         grasp: GraspPlan = self.bb.plan
         slot = bin_slot(self.workcell, index, self.place)
         opening = self.release_opening(grasp, self.snap.gripper_width)
-        placed_at = clear_of_walls(self.workcell, slot, closing, opening)
+        rim = self.workcell.table_height + self.workcell.bin_size[2]
+        body_low = self.release_z(grasp) + BODY_ABOVE_TCP - rm.GRIPPER_BOTTOM_PAD < rim + WALL_GAP_M
+        placed_at = clear_of_walls(self.workcell, slot, closing, opening, body=body_low)
         if placed_at != slot:
             self.log.note(self.snap.time, "slot moved in from the bin's walls", slot=index)
         slot = placed_at
@@ -255,8 +275,7 @@ class LowerIntoBin(_PlaceBehaviour):
         grasp: GraspPlan = self.bb.plan
         grip: Grip = self.bb.grip
         model = self.carry_model()
-        z0 = self.workcell.table_height
-        z_release = z0 + self.workcell.bin_wall + grasp.hang_below_tcp + self.place.release_gap_m
+        z_release = self.release_z(grasp)
         here = tool_pose(self.robot.commanded_q, model.base_pose)
         width = self.snap.gripper_width
         # The hanging object is not in the collision model: it is lowered only as far as its

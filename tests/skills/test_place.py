@@ -103,6 +103,22 @@ def test_a_wide_object_is_let_go_clear_of_the_walls_by_a_side_slot(tmp_path: Pat
     assert "slot moved in from the bin's walls" in events and events[-1] == "released"
 
 
+def test_a_short_object_is_let_go_with_the_gripper_body_clear_of_the_walls(tmp_path: Path) -> None:
+    """A 10 cm carton is let go with the gripper's body below the rim: by slot 1 the body, with
+    pad 10 round it, met the end wall (four_objects haptic seed 316: `pad_10 - bin_wall_x-`;
+    seed 318's met the far wall by slot 0)."""
+    carton = "{name: carton, shape: box, size: [0.08, 0.08, 0.10], mass: 0.25, yaw_deg: 0}"
+
+    def one_in_the_bin(episode) -> None:
+        bb = py_trees.blackboard.Client(name="bin so far")
+        bb.register_key("/grasp/placed", Access.WRITE)
+        bb.set("/grasp/placed", 1)
+
+    out = run_skills(one_object_scenario(tmp_path, carton), _pick_and_place, setup=one_in_the_bin, max_s=60.0)
+    assert out.status == Status.SUCCESS, out.reason
+    assert out.verdict["objects"][0]["in_bin"]
+
+
 def test_slots_move_in_only_as_far_as_open_fingers_need() -> None:
     cell = Workcell(
         (0.45, 0.0), (1.2, 0.9), 0.0, (-0.1, 0.8), (0.4, 0.3, 0.15), 0.01, (0.45, 1.0), (-0.45, 0.45)
@@ -114,6 +130,10 @@ def test_slots_move_in_only_as_far_as_open_fingers_need() -> None:
     assert y == side[1] and x + finger == pytest.approx(-0.1 + 0.19 - 0.005)
     x, y = clear_of_walls(cell, side, math.pi / 2, 0.15)  # along y: the far wall
     assert x == side[0] and y + finger == pytest.approx(0.8 + 0.14 - 0.005)
+    # The body below the rim: 7.5 cm along the closing axis, 5.25 cm across it, pad 10 included.
+    assert clear_of_walls(cell, side, 0.0, 0.07, body=False) == side
+    x, y = clear_of_walls(cell, side, 0.0, 0.07, body=True)
+    assert y == side[1] and x + 0.06 + rm.PAD_THICKNESS == pytest.approx(-0.1 + 0.19 - 0.005)
 
 
 def _pick_and_place(cell):

@@ -124,10 +124,11 @@ def clear_of_walls(
     centre = np.array(workcell.bin_position)
     inner = np.array(workcell.bin_size[:2]) / 2 - workcell.bin_wall
     offset = np.array(slot) - centre
-    room = inner - reach  # how far off the middle the fingers' centre may stand, per axis
+    room = inner - reach  # how far off the middle the tool's centre may stand, per axis
     if np.all(np.abs(offset) <= room - 1e-3):  # a millimetre to spare: no contact at all
         return slot
-    moved = centre + np.clip(offset, -np.maximum(room - WALL_GAP_M, 0.0), np.maximum(room - WALL_GAP_M, 0.0))
+    limit = np.maximum(room - WALL_GAP_M, 0.0)
+    moved = centre + np.clip(offset, -limit, limit)
     return float(moved[0]), float(moved[1])
 
 

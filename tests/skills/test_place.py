@@ -64,9 +64,21 @@ def _stand_in_slots(episode, count: int) -> None:
         shape = client.createCollisionShape(pb.GEOM_CYLINDER, radius=0.035, height=0.2)
         z = cell.table_height + cell.bin_wall + 0.1
         client.createMultiBody(0.25, shape, basePosition=(x, y, z))
+    _slots_taken(count)
+
+
+def _slots_taken(count: int) -> None:
+    """The blackboard says the bin's first `count` slots are taken: the next object goes to slot `count`."""
     bb = py_trees.blackboard.Client(name="bin so far")
     bb.register_key("/grasp/placed", Access.WRITE)
     bb.set("/grasp/placed", count)
+
+
+def _placed_in_slot(tmp_path: Path, spec: str, slot: int):
+    """Pick the object `spec` and place it in the bin's slot `slot` (the ones before it taken)."""
+    return run_skills(
+        one_object_scenario(tmp_path, spec), _pick_and_place, setup=lambda _: _slots_taken(slot), max_s=60.0
+    )
 
 
 def test_a_fourth_object_stands_beside_the_first_three_not_on_one(tmp_path: Path) -> None:
@@ -89,14 +101,7 @@ def test_a_wide_object_is_let_go_clear_of_the_walls_by_a_side_slot(tmp_path: Pat
     """A 12 cm tub (the size class's widest) held 12 cm wide, for slot 1 (by the bin's end wall
     and its far wall): lowered there, a finger would meet a wall (as four_objects' blind seed
     306's can, gripped at 11.9 cm, did), so the slot moves in."""
-    tub = "{name: tub, shape: cylinder, radius: 0.06, height: 0.15, mass: 0.3}"
-
-    def one_in_the_bin(episode) -> None:
-        bb = py_trees.blackboard.Client(name="bin so far")
-        bb.register_key("/grasp/placed", Access.WRITE)
-        bb.set("/grasp/placed", 1)
-
-    out = run_skills(one_object_scenario(tmp_path, tub), _pick_and_place, setup=one_in_the_bin, max_s=60.0)
+    out = _placed_in_slot(tmp_path, "{name: tub, shape: cylinder, radius: 0.06, height: 0.15, mass: 0.3}", 1)
     assert out.status == Status.SUCCESS, out.reason
     assert out.verdict["objects"][0]["in_bin"]
     events = [e["event"] for e in out.events]
@@ -108,13 +113,7 @@ def test_a_short_object_is_let_go_with_the_gripper_body_clear_of_the_walls(tmp_p
     pad 10 round it, met the end wall (four_objects haptic seed 316: `pad_10 - bin_wall_x-`;
     seed 318's met the far wall by slot 0)."""
     carton = "{name: carton, shape: box, size: [0.08, 0.08, 0.10], mass: 0.25, yaw_deg: 0}"
-
-    def one_in_the_bin(episode) -> None:
-        bb = py_trees.blackboard.Client(name="bin so far")
-        bb.register_key("/grasp/placed", Access.WRITE)
-        bb.set("/grasp/placed", 1)
-
-    out = run_skills(one_object_scenario(tmp_path, carton), _pick_and_place, setup=one_in_the_bin, max_s=60.0)
+    out = _placed_in_slot(tmp_path, carton, 1)
     assert out.status == Status.SUCCESS, out.reason
     assert out.verdict["objects"][0]["in_bin"]
 

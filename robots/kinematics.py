@@ -62,8 +62,17 @@ for _i, (_d, _a, _alpha) in enumerate(zip(DH_D, DH_A, DH_ALPHA, strict=True)):
 # numbers, and the elbow point hangs on q6); clamping it moves the tool < 5e-8 m.
 _ACOS_SLACK = 1e-7
 # Below this |sin(q5)| the wrist is singular: joint 6 turns about the same axis as
-# joints 2-4, so q6 is fixed (to q_ref's) and the planar chain 2-4 absorbs it.
-_WRIST_SINGULAR = 1e-9
+# joints 2-4, so q6 is fixed (to q_ref's) and the planar chain 2-4 absorbs it; q5 = 0
+# then turns the flange by at most this (rad).
+_WRIST_SINGULAR = 1e-7
+# Above it, q6 is read from two numbers of the size of sin(q5), so the rounding of q1
+# (up to this, rad, beside the shoulder cylinder) reaches q6 divided by sin(q5) and
+# moves the point the elbow must reach by d5 times that. The pose stays exact (joint 6
+# barely moves the flange there), but a stretched elbow's cosine lands that much past 1:
+# q = (0, 4.609, 0, 0, 6e-8, 0) put it 1.3e-7 past, and its branch was lost (with the
+# threshold at 1e-9). Clamping it moves the tool < 2e-7 m.
+_Q1_ROUNDING = 1e-13
+_STRETCHED_GAIN = (abs(_A2) + abs(_A3)) / abs(_A2 * _A3)  # d cos(q3) / d reach, stretched (1/m)
 # A joint angle this far (rad) past its limit is rounding, and is put on the limit.
 _LIMIT_SLACK = 1e-9
 
@@ -185,12 +194,12 @@ def _branches(angle: float) -> tuple[float, ...]:
     return (angle,) if angle == 0.0 else (angle, -angle)
 
 
-def _clamped_acos(c: float) -> float | None:
+def _clamped_acos(c: float, slack: float = _ACOS_SLACK) -> float | None:
     """acos of a cosine that rounding may push just past +-1; None when truly beyond."""
     if c > 1.0:
-        return 0.0 if c < 1.0 + _ACOS_SLACK else None
+        return 0.0 if c < 1.0 + slack else None
     if c < -1.0:
-        return math.pi if c > -1.0 - _ACOS_SLACK else None
+        return math.pi if c > -1.0 - slack else None
     return math.acos(c)
 
 
@@ -277,7 +286,8 @@ def ik(
             t234 = math.atan2(x4z, x4x * c1 + x4y * s1)
             u = ox * c1 + oy * s1
             v = oz - _D1
-            elbow = _clamped_acos((u * u + v * v - _A_SQ_SUM) / _TWO_A2_A3)
+            slack = _ACOS_SLACK if singular else _ACOS_SLACK + _Q1_ROUNDING * _D5 * _STRETCHED_GAIN / abs(s5)
+            elbow = _clamped_acos((u * u + v * v - _A_SQ_SUM) / _TWO_A2_A3, slack)
             if elbow is None:
                 continue
             reach = math.atan2(v, u)

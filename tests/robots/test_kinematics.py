@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pybullet
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from pybullet_utils.bullet_client import BulletClient
 
@@ -100,6 +100,10 @@ def joint(i: int) -> st.SearchStrategy[float]:
 
 @settings(max_examples=1000, deadline=None)
 @given(q=st.tuples(*(joint(i) for i in range(6))), tool=st.sampled_from([0.0, TOOL_OFFSET, 0.35]))
+# CI's random draw at 45cb522: elbow stretched, wrist 6e-8 rad from aligned, wrist centre
+# 0.03 mm off the shoulder cylinder; the branch through q was lost to rounding.
+@example(q=(0.0, 4.609, 0.0, 0.0, 6e-8, 0.0), tool=0.0)
+@example(q=(0.0, 4.609, 0.0, 0.0, 2e-9, 0.0), tool=0.35)
 def test_ik_with_reference_returns_the_configuration_even_on_singularities(
     q: tuple[float, ...], tool: float
 ) -> None:

@@ -231,10 +231,14 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         # where the sweep left the centre in doubt across the line (the fingers' first straddle
         # must have the object between its pads); else the fingers find the sides themselves.
         turns = (1.0, -1.0) if _doubt_across(h, v) > p.side_probe_doubt_m else ()
+        sides = 0
         for turn in turns:
+            if sides >= p.side_probes:
+                break
             side = yield from self._side(u, s_in, guess, turn)
             if side is not None:
                 supports.append(side)
+                sides += 1
                 guess = _centre_from(supports, guess, self._mid_half())
         across = float(guess @ v)
         centre = (s_in + p.max_half_width) * u + across * v

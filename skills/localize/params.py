@@ -41,4 +41,8 @@ class LocalizeParams(BaseModel):
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
     side_probe_doubt_m: float = Field(0.012, ge=0.0)  # pads feel the sides when the centre is less sure
+    # How many of those sides: one puts the middle across the line within the size class's
+    # spread of half widths (2 cm) of the truth, enough for the fingers' first straddle to
+    # have it between them; two, to the width felt, cost 5-8 s more.
+    side_probes: int = Field(1, ge=1, le=2)
     top_by_gripper: bool = True  # the gripper's bottom finds the top (else pad 8 from the cane tip)

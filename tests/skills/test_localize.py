@@ -47,12 +47,13 @@ KEY = "/explore/hypotheses"
 
 @contextmanager
 def _probing(
-    tmp_path, spec: str, across_m: float | None = None
+    tmp_path, spec: str, across_m: float | None = None, doubt_across_m: float = 0.005, **params
 ) -> Iterator[tuple[Episode, PlacedObject, np.ndarray, LocalizeHypotheses]]:
     """One object alone on the table, a hypothesis where a sweep would leave it, and the
     localization set up to pin it down: (episode, the object, its true centre, the behaviour).
 
-    `across_m`: the hypothesis instead this far off across the arm's line, and sure of it.
+    `across_m`: the hypothesis instead this far off across the arm's line, with that doubt
+    across it (sure of it by default). `params`: `LocalizeParams` settings.
     """
     scn = scenario(tmp_path, [spec], region=(0.69, 0.71, -0.01, 0.01), budget=150)
     episode = started(scn)
@@ -62,8 +63,8 @@ def _probing(
         if across_m is not None:
             radial = np.array(h.axis)
             guess = centre + 0.04 * radial + across_m * np.array([-radial[1], radial[0]])
-            h = h.with_(position=tuple(guess), uncertainty=(0.1, 0.005))
-        localize = LocalizeHypotheses("Localize", workcell(scn))
+            h = h.with_(position=tuple(guess), uncertainty=(0.1, doubt_across_m))
+        localize = LocalizeHypotheses("Localize", workcell(scn), LocalizeParams(**params))
         root = py_trees.composites.Sequence(
             "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]
         )
@@ -168,6 +169,25 @@ def test_probing_a_light_tall_bottle_finds_it_without_tipping_it(tmp_path):
         (found,) = py_trees.blackboard.Blackboard.storage[KEY]
         assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01
         assert found.size[0] == pytest.approx(0.06, rel=0.1)
+
+
+@pytest.mark.parametrize("sides", [1, 2])
+def test_a_centre_in_doubt_across_the_line_is_put_right_by_the_side_probes(tmp_path, sides):
+    """A sweep can leave a hypothesis 10 cm off across the arm's line (seeds 7-12). One side
+    felt puts the middle within the size class's spread of half widths (2 cm) of the truth:
+    enough for the straddles to have the can between the fingers, 5-8 s sooner than two."""
+    with _probing(tmp_path, CAN, across_m=0.07, doubt_across_m=0.1, side_probes=sides) as (
+        episode,
+        _,
+        centre,
+        _,
+    ):
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01
+        assert found.size[0] == pytest.approx(0.08, rel=0.1)
 
 
 def test_a_top_felt_at_the_bottoms_edge_leads_the_fingers_over_the_object(tmp_path):

@@ -73,6 +73,7 @@ _WRIST_SINGULAR = 1e-7
 # threshold at 1e-9). Clamping it moves the tool < 2e-7 m.
 _Q1_ROUNDING = 1e-13
 _STRETCHED_GAIN = (abs(_A2) + abs(_A3)) / abs(_A2 * _A3)  # d cos(q3) / d reach, stretched (1/m)
+_ELBOW_SLACK_SIN5 = _Q1_ROUNDING * _D5 * _STRETCHED_GAIN  # the elbow's extra slack, times |sin(q5)|
 # A joint angle this far (rad) past its limit is rounding, and is put on the limit.
 _LIMIT_SLACK = 1e-9
 
@@ -286,7 +287,7 @@ def ik(
             t234 = math.atan2(x4z, x4x * c1 + x4y * s1)
             u = ox * c1 + oy * s1
             v = oz - _D1
-            slack = _ACOS_SLACK if singular else _ACOS_SLACK + _Q1_ROUNDING * _D5 * _STRETCHED_GAIN / abs(s5)
+            slack = _ACOS_SLACK if singular else _ACOS_SLACK + _ELBOW_SLACK_SIN5 / abs(s5)
             elbow = _clamped_acos((u * u + v * v - _A_SQ_SUM) / _TWO_A2_A3, slack)
             if elbow is None:
                 continue

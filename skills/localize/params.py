@@ -43,6 +43,7 @@ class LocalizeParams(BaseModel):
     side_probe_doubt_m: float = Field(0.012, ge=0.0)  # pads feel the sides when the centre is less sure
     # How many of those sides: one puts the middle across the line within the size class's
     # spread of half widths (2 cm) of the truth, enough for the fingers' first straddle to
-    # have it between them; two, to the width felt, cost 5-8 s more.
+    # have it between them; two, to the width felt, take longer (three_objects: 122.5 s of
+    # localization per episode with two, 113.4 s with one).
     side_probes: int = Field(1, ge=1, le=2)
     top_by_gripper: bool = True  # the gripper's bottom finds the top (else pad 8 from the cane tip)

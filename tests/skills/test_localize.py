@@ -161,33 +161,34 @@ BOTTLE = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1,
 CAN = "{name: can, shape: cylinder, radius: 0.04, height: 0.185, mass: 0.3, friction: 0.9}"
 
 
+def _finds_the_cylinder_unmoved(episode: Episode, centre: np.ndarray, diameter: float) -> None:
+    """The localization ends with a cylinder of that diameter within 1 cm of the truth, the
+    object neither tipped nor pushed (the judge's word)."""
+    assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+    report = episode.judge.evaluate()["objects"][0]
+    assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+    (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+    assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01
+    assert found.size[0] == pytest.approx(diameter, rel=0.1)
+
+
 def test_probing_a_light_tall_bottle_finds_it_without_tipping_it(tmp_path):
     with _probing(tmp_path, BOTTLE) as (episode, _, centre, _):
-        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
-        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
-        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01
-        assert found.size[0] == pytest.approx(0.06, rel=0.1)
+        _finds_the_cylinder_unmoved(episode, centre, 0.06)
 
 
 @pytest.mark.parametrize("sides", [1, 2])
 def test_a_centre_in_doubt_across_the_line_is_put_right_by_the_side_probes(tmp_path, sides):
     """A sweep can leave a hypothesis 10 cm off across the arm's line (seeds 7-12). One side
     felt puts the middle within the size class's spread of half widths (2 cm) of the truth:
-    enough for the straddles to have the can between the fingers, 5-8 s sooner than two."""
+    enough for the straddles to have the can between the fingers (and sooner than two)."""
     with _probing(tmp_path, CAN, across_m=0.07, doubt_across_m=0.1, side_probes=sides) as (
         episode,
         _,
         centre,
         _,
     ):
-        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
-        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
-        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01
-        assert found.size[0] == pytest.approx(0.08, rel=0.1)
+        _finds_the_cylinder_unmoved(episode, centre, 0.08)
 
 
 def test_a_top_felt_at_the_bottoms_edge_leads_the_fingers_over_the_object(tmp_path):

@@ -53,6 +53,7 @@ class CoverageMap:
     def __init__(self, workcell: Workcell, params: SweepParams, pads: tuple[int, ...] = tuple(range(11))):
         self.params = params
         self.pads = pads
+        self.reach = workcell.region_reach
         c = params.cell_m
         xs = np.arange(workcell.region_x[0] + c / 2, workcell.region_x[1], c)
         ys = np.arange(workcell.region_y[0] + c / 2, workcell.region_y[1], c)
@@ -361,6 +362,7 @@ class CoverageMap:
     def _pass_seconds(self, plan: PassPlan, fp) -> float:
         """About how long a pass takes: its landing and rise, and its outermost pad's way."""
         outer = float(np.max(fp.rho + fp.width)) if len(fp.rho) else 1.0
+        outer = min(outer, self.reach)  # the arcs' speed is set there (`speed_scale`)
         sweep = abs(plan.heading_to - plan.heading_from) * outer / self.params.speed_m_s
         return PASS_OVERHEAD_S + sweep
 

@@ -309,7 +309,14 @@ class PlanGrasp(_GraspBehaviour):
         # Around it already: the closing direction nearest the one the fingers have.
         here = tool_y_yaw(self.robot.commanded_q, self.base()) if self.around(target) else None
         try:
-            grasp = plan_grasp(target, self.others(), self.workcell, self.params, wrist_yaw=here)
+            grasp = plan_grasp(
+                target,
+                self.others(),
+                self.workcell,
+                self.params,
+                wrist_yaw=here,
+                q_now=self.robot.commanded_q,
+            )
         except GraspPlanError as exc:
             raise StepFailedError(str(exc)) from None
         self.bb.plan = grasp

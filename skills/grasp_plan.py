@@ -16,6 +16,7 @@ true objects.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
@@ -379,11 +380,15 @@ def plan_grasp(
     params: GraspParams,
     model: CollisionModel | None = None,
     wrist_yaw: float | None = None,
+    q_now: Sequence[float] | None = None,
 ) -> GraspPlan:
     """The first reachable, collision-free top-down grasp of the target.
 
     `wrist_yaw`: the closing direction the tool has now, where it stays to grasp (the fingers
     around the object already): the closing yaw nearest it, and a round footprint along it.
+    `q_now`: the arm's configuration now; the grasp then turns joint 6 as little as it can
+    (a half turn at most: the gripper is symmetric). Without it, joint 6 goes near its home
+    angle: seed 7's approach from the bin unwound it by 6.8 rad, 2 s of robot time.
 
     Raises:
         GraspPlanError: the object is too wide for the gripper, or no candidate is
@@ -393,11 +398,15 @@ def plan_grasp(
     model = model or collision_model(workcell, hypotheses, params.hypothesis_margin_m, exclude=target.name)
     base = model.base_pose
     q_ref = reference_q(target.center_xy)
+    if q_now is not None:
+        q_ref[5] = q_now[5]
     z = grasp_height(target, params, table_z)
     top = table_z + target.height
     pre_z = top + params.pregrasp_clearance_m + TIPS_BELOW_TCP
     reason = "no candidate"
-    home_yaw = _nearest_half_turn(tool_y_yaw(q_ref), 0.0) if wrist_yaw is None else wrist_yaw
+    home_yaw = tool_y_yaw(q_ref) if q_now is not None else _nearest_half_turn(tool_y_yaw(q_ref), 0.0)
+    if wrist_yaw is not None:
+        home_yaw = wrist_yaw
     for yaw, width in closing_candidates(target, home_yaw, stay=wrist_yaw is not None):
         if width + 0.004 > MAX_OPENING:
             reason = f"{width * 100:.1f} cm across is wider than the gripper opens"

@@ -106,8 +106,16 @@ def timed(path: np.ndarray, scale: float) -> JointTrajectory:
     )
 
 
-def speed_scale(q_from: np.ndarray, q_to: np.ndarray, speed_m_s: float) -> float:
-    """The time_path speed scale that keeps every pad below speed_m_s on the joint segment."""
+def speed_scale(
+    q_from: np.ndarray, q_to: np.ndarray, speed_m_s: float, reach_m: float | None = None
+) -> float:
+    """The time_path speed scale that keeps every pad below speed_m_s on the joint segment.
+
+    `reach_m`: no object stands further than this from the base axis. Where only the base
+    turns, a pad's point moves at its radius times the turn's rate, so a touch, wherever it
+    happens, is no faster than speed_m_s when the radius reach_m is (the cane's wrist end,
+    1.26 m out with its pads, swings beyond three_objects' region, 1.05 m).
+    """
     q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
     dq = q_to - q_from
     if not np.any(dq):
@@ -121,6 +129,8 @@ def speed_scale(q_from: np.ndarray, q_to: np.ndarray, speed_m_s: float) -> float
         b = _pad_points(q_from + end * dq)
         travel = max(travel, float(np.max(np.linalg.norm(b - a, axis=1))) * 5.0)
     travel += 0.06 * float(np.max(np.abs(dq)))  # the pads' own radius turning
+    if reach_m is not None and float(np.max(np.abs(dq[1:]))) < 1e-6:
+        travel = min(travel, reach_m * abs(float(dq[0])))
     limiting = float(np.max(np.abs(dq) / np.array(rm.MAX_VELOCITY)))
     # At scale s the limiting joint cruises at s * its limit; the pads move in proportion.
     return float(min(1.0, speed_m_s * limiting / max(travel, 1e-9)))
@@ -206,6 +216,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         inner = math.hypot(min(max(0.0, xs[0]), xs[1]), min(max(0.0, ys[0]), ys[1]))
         self._hover_radius = max(0.3, inner - 0.1)
         self._hover_height = workcell.max_object_height + self.params.hover_clearance_m
+        self._reach = workcell.region_reach  # the arcs swing at the speed a touch there would have
         self._tallest = workcell.max_object_height + TOP_BRUSH_M  # pads below this may meet a top
 
     def setup(self, **kwargs) -> None:
@@ -460,7 +471,12 @@ class SweepTable(py_trees.behaviour.Behaviour):
         p = self.params
         start = float(self._robot_q()[0])
         target = shape.pose(pan)
-        yield f"{self._label}: sweep", target, speed_scale(self._robot_q(), target, p.speed_m_s), True
+        yield (
+            f"{self._label}: sweep",
+            target,
+            speed_scale(self._robot_q(), target, p.speed_m_s, self._reach),
+            True,
+        )
         stop = float(self._robot_q()[0])
         assert self.coverage is not None
         self.coverage.mark_sweep(shape, start, stop)
@@ -474,7 +490,12 @@ class SweepTable(py_trees.behaviour.Behaviour):
         hop = self._hop_angle(felt, q_stop)
         back = max(p.backoff_m / max(math.hypot(c.point[0], c.point[1]), 0.2) for c in felt)
         retreat = shape.pose(stop - direction * back)
-        yield f"{self._label}: back off", retreat, speed_scale(q_stop, retreat, p.speed_m_s), False
+        yield (
+            f"{self._label}: back off",
+            retreat,
+            speed_scale(q_stop, retreat, p.speed_m_s, self._reach),
+            False,
+        )
         return stop, stop + direction * hop
 
     # -- helpers ---------------------------------------------------------------------------------

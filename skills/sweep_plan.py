@@ -51,7 +51,7 @@ class SweepParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     mode: Literal["whole_body", "ee_only"] = "whole_body"
-    speed_m_s: float = Field(0.10, gt=0.0, le=0.5)  # at the pad's outermost point
+    speed_m_s: float = Field(0.10, gt=0.0, le=0.5)  # at the pad's outermost point that can meet an object
     # (elbow height, wrist height) above the table per cane arc; arcs alternate direction.
     arcs: tuple[tuple[float, float], ...] = ((0.105, 0.095),)
     # The wrist radius of the tip shapes (m). The 0.50 m tip's low pads reach the region's inner

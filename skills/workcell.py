@@ -5,6 +5,7 @@ It is given, not sensed, as on the real system; it never includes the objects.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -19,3 +20,9 @@ class Workcell:
     region_x: tuple[float, float]
     region_y: tuple[float, float]
     max_object_height: float = 0.3  # the size class the robot is told (a scenario's region.max_height)
+
+    @property
+    def region_reach(self) -> float:
+        """The region's farthest point from the base axis (the world's z axis): no object stands
+        further out, so nothing beyond it can meet a pad."""
+        return max(math.hypot(x, y) for x in self.region_x for y in self.region_y)

@@ -220,6 +220,21 @@ def test_a_neighbour_in_the_fingers_way_turns_the_grasp() -> None:
     assert abs(float(np.dot(turned.closing_axis[:2], axis))) < 0.95
 
 
+@pytest.mark.parametrize("wrist", [-5.5, -2.0, 1.0, 4.0])
+def test_a_grasp_turns_the_wrist_it_has_by_a_quarter_turn_at_most(wrist: float) -> None:
+    """From the arm as it stands (joint 6 wound round by carries), not from joint 6's home
+    angle: the gripper is symmetric, so no grasp needs more than a quarter turn."""
+    can = ObjectEstimate("can", (0.7, 0.1), (0.07, 0.07), 0.0, 0.2, round=True)
+    box = ObjectEstimate("box", (0.6, -0.2), (0.12, 0.06), math.radians(30), 0.18)
+    q_now = np.array([math.pi + 0.2, -1.9, 1.9, -1.571, -1.571, wrist])
+    for target in (can, box):
+        plan = plan_grasp(target, [target], _cell(), GraspParams(), q_now=q_now)
+        assert abs(plan.q_pregrasp[5] - wrist) <= math.pi / 2 + 1e-6
+        assert plan.grasp[:3, 2] == pytest.approx([0, 0, -1])
+        if not target.round:  # still across the box's narrower side
+            assert abs(math.cos(plan.closing_yaw - (target.yaw + math.pi / 2))) == pytest.approx(1.0)
+
+
 def test_grasp_states_from_finger_forces() -> None:
     rule = StateRule(touch_n=0.5, hold_floor_n=4.0, excessive_n=11.0, slip_rows=1.5)
     assert classify(np.array([0.1, 6.0]), rule) is GraspState.NO_CONTACT

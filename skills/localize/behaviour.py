@@ -76,7 +76,7 @@ from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import bin_obstacles, standing_room, table_obstacle
 from skills.motion.planner import PlanResult, plan, plan_to_pose
-from skills.motion.poses import down_pose, least_turn_yaw
+from skills.motion.poses import down_pose
 from skills.motion.timing import JointTrajectory
 from skills.move import motion_kind, still_moving
 from skills.probe import Support
@@ -289,20 +289,10 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         return (yield from self._fingers(h, at, supports, top, yaw0, follow_finger=False))
 
     def _move_above(self, xy: np.ndarray, yaw: float) -> Iterator[_Step]:
-        """A planned move to point down above xy (fingers above everything known), closing along
-        yaw or its half turn, whichever turns joint 6 less (the fingers are alike: from the
-        cane tip the other half turn took 4.6-4.9 s, a wrist turn of 3.1 rad); the closing yaw
-        it arrived with, or None if there was no path."""
+        """A planned move to point down above xy (fingers above everything known); False if no path."""
         assert self._robot is not None and self._world is not None
         yield from self._rise_clear()
-        # Handing off to a grasp: the straddles in the grasp planner's posture (elbow up), the
-        # one its lift and carry go on from (from the cane tip's nearest, seed 11's lift met the
-        # elbow's stretch 28 cm up, and a carry swung a can over); joint 6 as it is.
-        near = reference_q((float(xy[0]), float(xy[1]))) if self.hand_off else self._robot_q()
-        near[5] = self._robot_q()[5]
-        xyz = (xy[0], xy[1], self._z_clear + FINGER_HANG + 0.02)
-        yaw = least_turn_yaw(xyz, yaw, near, self._base())
-        pose = down_pose(xyz, yaw)
+        pose = down_pose((xy[0], xy[1], self._z_clear + FINGER_HANG + 0.02), yaw)
         snap = self._robot.sense()
 
         def to_pose() -> PlanResult:
@@ -310,16 +300,19 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
                 self._world,
                 self._robot_q(),
                 pose,
-                reference=near,
+                # Handing off to a grasp: the straddles in the grasp planner's posture (elbow up),
+                # the one its lift and carry go on from (from the cane tip's nearest, seed 11's
+                # lift met the elbow's stretch 28 cm up, and a carry swung a can over).
+                reference=reference_q((float(xy[0]), float(xy[1]))) if self.hand_off else None,
                 time_budget_s=1.0,
                 seed=0,
                 gripper_width=snap.gripper_width,
             )
 
         if not (yield from self._planned_move(to_pose, "over", "cannot reach above the hypothesis")):
-            return None
+            return False
         yield from self._line_to(pose[:3, 3], self.params.return_speed_m_s, "settle")
-        return yaw
+        return True
 
     def _joints_to(self, q: np.ndarray, what: str) -> Iterator[_Step]:
         """A planned joint move around everything known, from above it all; False if there is no path."""

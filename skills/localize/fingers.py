@@ -76,10 +76,8 @@ class FingerProbes:
         order = order[: p.directions]
         # The first straddle, along the line, is safe wherever the object is across it; slide
         # across until the taxels say the fingers' strip runs through the middle of the outline.
-        arrived = yield from self._move_above(centre, yaw0)  # the same line, either finger ahead
-        if arrived is None:  # no path, or stopped on the way
+        if not (yield from self._move_above(centre, yaw0)):  # no path, or stopped on the way
             return self._refined(h, None, centre, height, len(supports))
-        yaw0 = arrived
         landed_at = centre  # where a top under pad 10 was met, if find_top
         if find_top:
             felt = yield from self._land_on_top(centre, low + 0.02)

@@ -155,7 +155,7 @@ class FromAbove:
         p = self.params
         z0 = self.workcell.table_height
         yield _Grip("open", p.open_width_m)
-        if (yield from self._move_above(point, yaw)) is None:
+        if not (yield from self._move_above(point, yaw)):
             return None
         highest = z0 + self.workcell.max_object_height + 0.01
         least = h.min_height if h.min_height is not None else 0.0

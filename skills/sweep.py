@@ -40,6 +40,7 @@ from skills.guards import GuardSpec, make_guard
 from skills.motion.timing import JointTrajectory, time_path
 from skills.move import motion_kind, still_moving
 from skills.sweep_plan import (
+    LANDING_REACH_M,
     TOP_BRUSH_M,
     ArmShape,
     SweepParams,
@@ -58,7 +59,6 @@ RAMP_SCALE = 0.5  # slow moves still accelerate at half the arm's limits
 STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straight up
 BACK_OFF_RAD = math.radians(40.0)  # a pass may back away this far from its stretch to land
 FREE_SEEK_RAD = math.radians(12.0)  # a pass may start this much further out to land quickly
-LANDING_REACH_M = 0.085  # an object of the size class (12 cm across) reaches this far from its centre
 
 Step = tuple[str, np.ndarray, float, bool]  # (what, joint target, speed scale, guarded)
 
@@ -114,7 +114,7 @@ def speed_scale(
     `reach_m`: no object stands further than this from the base axis. Where only the base
     turns, a pad's point moves at its radius times the turn's rate, so a touch, wherever it
     happens, is no faster than speed_m_s when the radius reach_m is (the cane's wrist end,
-    1.26 m out with its pads, swings beyond three_objects' region, 1.05 m).
+    1.26 m out with its pads, swings beyond three_objects' objects, 1.14 m at most).
     """
     q_from, q_to = np.asarray(q_from, float), np.asarray(q_to, float)
     dq = q_to - q_from
@@ -216,7 +216,9 @@ class SweepTable(py_trees.behaviour.Behaviour):
         inner = math.hypot(min(max(0.0, xs[0]), xs[1]), min(max(0.0, ys[0]), ys[1]))
         self._hover_radius = max(0.3, inner - 0.1)
         self._hover_height = workcell.max_object_height + self.params.hover_clearance_m
-        self._reach = workcell.region_reach  # the arcs swing at the speed a touch there would have
+        # Nothing stands further out than the region's farthest centre and the size class's reach
+        # from it: the arcs swing at the speed a touch there would have.
+        self._reach = workcell.region_reach + LANDING_REACH_M
         self._tallest = workcell.max_object_height + TOP_BRUSH_M  # pads below this may meet a top
 
     def setup(self, **kwargs) -> None:

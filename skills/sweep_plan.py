@@ -99,6 +99,7 @@ class SweepParams(BaseModel):
 
 # A footprint keeps the pads whose bottom is 1 cm below the height it is asked for; asked for the
 # tallest top plus this, it keeps every pad that may brush the tallest object's rim.
+LANDING_REACH_M = 0.085  # an object of the size class (12 cm across) reaches this far from its centre
 TOP_BRUSH_M = 0.02
 
 

@@ -23,6 +23,6 @@ class Workcell:
 
     @property
     def region_reach(self) -> float:
-        """The region's farthest point from the base axis (the world's z axis): no object stands
-        further out, so nothing beyond it can meet a pad."""
+        """The region's farthest point from the base axis (the world's z axis): no object's
+        centre stands further out."""
         return max(math.hypot(x, y) for x in self.region_x for y in self.region_y)

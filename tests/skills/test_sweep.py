@@ -12,7 +12,16 @@ from skills.contact import estimate_contact, pad_motion
 from skills.coverage import CoverageMap
 from skills.hypothesis import Hypothesis
 from skills.sweep import SweepTable, _pad_points, speed_scale, timed
-from skills.sweep_plan import TOP_BRUSH_M, ArmShape, SweepParams, footprint, heading, pan_for, tip_shapes
+from skills.sweep_plan import (
+    LANDING_REACH_M,
+    TOP_BRUSH_M,
+    ArmShape,
+    SweepParams,
+    footprint,
+    heading,
+    pan_for,
+    tip_shapes,
+)
 from tasks.episode import workcell
 from tests.explore_setup import Put, blackboard, run_until_done, scenario, started, with_tree
 
@@ -274,15 +283,15 @@ def test_a_cane_arc_swings_so_that_a_touch_anywhere_in_the_region_is_no_faster_t
     p = SweepParams()
     cane = ArmShape("cane", *p.arcs[0])
     q0, q1 = cane.pose(pan_for(-0.6)), cane.pose(pan_for(0.6))
-    reach = wc.region_reach
-    assert reach == pytest.approx(max(math.hypot(x, y) for x in wc.region_x for y in wc.region_y))
+    # the farthest centre the region allows, and a box corner of the size class beyond it
+    reach = max(math.hypot(x, y) for x in wc.region_x for y in wc.region_y) + LANDING_REACH_M
     trajectory = timed(np.vstack([q0, q1]), speed_scale(q0, q1, p.speed_m_s, reach))
     _, qd = trajectory.sample_many(np.linspace(0.0, trajectory.duration, 400))
     fastest = float(np.max(np.abs(qd[:, 0]))) * reach  # a point on a pad over the region's edge
     assert 0.97 * p.speed_m_s < fastest <= p.speed_m_s * (1 + 1e-6)
     # its outer pads do move faster than that, beyond the region: without the reach it is slower
     outer = float(np.max(np.hypot(*_pad_points(q0)[:, :2].T))) + 0.06
-    assert outer > reach + 0.1
+    assert outer > reach + 0.05
     plain = timed(np.vstack([q0, q1]), speed_scale(q0, q1, p.speed_m_s))
     assert plain.duration > trajectory.duration * (outer - 0.05) / reach
     # any other motion keeps every pad below the speed (a lowering may land on a top anywhere)

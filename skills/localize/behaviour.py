@@ -217,6 +217,8 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
     def _localize(self, h: Hypothesis) -> Iterator[_Step]:
         """Probe one hypothesis; returns the refined hypothesis, or None if nothing was found."""
         p = self.params
+        if p.approach == "from_above":
+            return (yield from self._from_above(h))
         near = yield from self._near_side(h)
         if near == "blocked":  # the arm cannot come low along any line: the gripper, from above
             return (yield from self._from_above(h))

@@ -45,7 +45,8 @@ class FromAbove:
     """The from-above probes of `LocalizeHypotheses` (it provides the motion steps they yield)."""
 
     def _from_above(self, h: Hypothesis) -> Iterator[_Step]:
-        """Localize h with the gripper alone, for an object the low arm cannot reach along any line.
+        """Localize h with the gripper alone: the `approach` "from_above", and for an object the
+        low arm cannot reach along any line.
 
         The gripper comes down slowly with its fingers wide open and closing across the line
         the centre is least sure of, at points along that line (the middle first, then out

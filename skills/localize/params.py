@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -46,4 +48,10 @@ class LocalizeParams(BaseModel):
     # have it between them; two, to the width felt, take longer (three_objects: 122.5 s of
     # localization per episode with two, 113.4 s with one).
     side_probes: int = Field(1, ge=1, le=2)
+    # How a hypothesis is first met. "cane_tip": the cane tip's pads feel its near side along the
+    # arm's line (and a side where the centre is in doubt across it), then the fingers straddle.
+    # "from_above": the gripper's soft bottom lands on its top, along the line the sweep left in
+    # doubt, 5 cm apart, and where the top pressed on the bottom the fingers straddle: quicker
+    # (each low cane-tip landing costs a rise, a move above everything and a slow lowering).
+    approach: Literal["cane_tip", "from_above"] = "cane_tip"
     top_by_gripper: bool = True  # the gripper's bottom finds the top (else pad 8 from the cane tip)

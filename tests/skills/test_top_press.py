@@ -9,6 +9,7 @@ import pytest
 from skills.calibrate import CalibrateSkin
 from skills.hypothesis import Hypothesis
 from skills.localize import LocalizeHypotheses
+from skills.localize.params import LocalizeParams
 from skills.motion.poses import down_pose
 from skills.top_press import BOTTOM_BELOW_SENSOR, pressed_point, pressed_side
 from tasks.episode import workcell
@@ -129,6 +130,37 @@ def test_from_above_a_straddle_whose_finger_comes_down_onto_the_top_starts_again
     _, centre, found, report = _from_above(tmp_path, CAN, 0.04)
     assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01, found
     assert not report["toppled"] and report["max_moved_m"] < 0.01
+
+
+class _FromAboveFirst(LocalizeHypotheses):
+    """The `approach` from_above: every low line is open, yet the cane tip must not run."""
+
+    def __init__(self, name, wc):
+        super().__init__(name, wc, LocalizeParams(approach="from_above"))
+
+    def _near_side(self, h):
+        raise AssertionError("the cane tip probed: the approach from above should come first")
+
+
+def test_the_approach_from_above_lands_on_the_top_first_and_finds_the_outline(tmp_path):
+    """three_objects' setting: no cane tip at all, the gripper's bottom finds the top along the
+    line the sweep was unsure of (the guess 6 cm short of the can), and the fingers its outline."""
+    scn = scenario(tmp_path, [CAN], region=(0.79, 0.81, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    try:
+        can = episode.judge.world.objects[0]
+        centre = np.array(can.initial_position[:2])
+        radial = centre / np.linalg.norm(centre)
+        guess = centre - 0.06 * radial
+        h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 1, (0.1, 0.04), tuple(radial))
+        found = _localized(episode, scn, h, 150, _FromAboveFirst)
+        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01, found
+        assert np.allclose(found.size, (0.08, 0.08), rtol=0.1)
+        assert found.height == pytest.approx(can.height, abs=0.01)
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01
+    finally:
+        episode.client.disconnect()
 
 
 class _NumbFingers(_NoLowApproach):

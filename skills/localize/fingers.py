@@ -50,6 +50,7 @@ class FingerProbes:
         yaw0: float,
         find_top: bool = False,
         follow_finger: bool = True,
+        over_top: float | None = None,
     ) -> Iterator[_Step]:
         """Taxel straddles around centre in up to `directions` closing directions, then the fit.
 
@@ -58,7 +59,9 @@ class FingerProbes:
         soft bottom (pad 10) on the top between the open fingers (`_land_on_top`); None if it
         found none, and if it landed on a rim the straddles then miss, the wrench's side leads
         them to it (`_rim_side`). `follow_finger`: where the first straddle's fingers come down
-        onto a top, the straddles start again half way to that finger (once).
+        onto a top, the straddles start again half way to that finger (once). `over_top`: the
+        gripper has just risen off this top, at `top`: it moves over from there (`_shift_over`)
+        and turns the wrist to yaw0 where the turns between directions do.
         """
         p = self.params
         z0 = self.workcell.table_height
@@ -76,7 +79,9 @@ class FingerProbes:
         order = order[: p.directions]
         # The first straddle, along the line, is safe wherever the object is across it; slide
         # across until the taxels say the fingers' strip runs through the middle of the outline.
-        if not (yield from self._move_above(centre, yaw0)):  # no path, or stopped on the way
+        if not (over_top is not None and (yield from self._over_top_to(centre, over_top, yaw0))) and not (
+            yield from self._move_above(centre, yaw0)
+        ):  # no path, or stopped on the way
             return self._refined(h, None, centre, height, len(supports))
         landed_at = centre  # where a top under pad 10 was met, if find_top
         if find_top:
@@ -217,6 +222,14 @@ class FingerProbes:
         x_dir = self._tcp(self._robot.sense())[:2, 0]  # the tool's x: across the finger pads
         beyond = rm.GRIPPER_BODY_SIZE[0] / 2 + rm.PAD_THICKNESS + self.params.min_half_width
         return landed.top, at + side * beyond * x_dir
+
+    def _over_top_to(self, centre: np.ndarray, top: float, yaw: float) -> Iterator[_Step]:
+        """From just off a top to over centre, the fingertips 2 cm above that top, closing along
+        yaw: whether it got there (a touch on the way: no)."""
+        if not (yield from self._shift_over(centre, top)):
+            return False
+        yield from self._turn_to(down_pose((centre[0], centre[1], top + 0.02 + TIP_BELOW_TCP), yaw))
+        return self._result is not None and not self._result.touched
 
     def _straddle(
         self,

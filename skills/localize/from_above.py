@@ -72,7 +72,7 @@ class FromAbove:
         if landed is None:
             yield from self._rise_clear()
             return None if tried else h
-        return (yield from self._fingers(h, landed.at, [], landed.top, line_yaw))
+        return (yield from self._fingers(h, landed.at, [], landed.top, line_yaw, over_top=landed.top))
 
     def _first_top(
         self, h: Hypothesis, points: list[np.ndarray], yaw: float, near: float | None = None
@@ -127,7 +127,7 @@ class FromAbove:
             if landed is None or np.linalg.norm(landed.at - point) < 0.02 or self._over_budget():
                 break
             point = landed.at
-            again = yield from self._body_top(point, yaw, h, near)
+            again = yield from self._body_top(point, yaw, h, near, over_top=landed.top)
             if again is not None and (again.top is not None or landed.top is None):
                 landed = again
             elif landed.top is None:
@@ -135,7 +135,12 @@ class FromAbove:
         return landed if landed is not None and landed.top is not None else None
 
     def _body_top(
-        self, point: np.ndarray, yaw: float, h: Hypothesis, near: float | None = None
+        self,
+        point: np.ndarray,
+        yaw: float,
+        h: Hypothesis,
+        near: float | None = None,
+        over_top: float | None = None,
     ) -> Iterator[_Step]:
         """The open gripper lowered at point until pad 10's bottom meets a top (`at`: its centre).
 
@@ -152,13 +157,18 @@ class FromAbove:
         and 0.5 cm/s, in the first physics step), so the next landing puts the soft bottom there.
         A pad 10 reading that pressing does not bear out was a blip: the way down goes on.
         `near`: the top's z, felt already elsewhere: the bottom goes no lower than 3 cm below it.
+        `over_top`: the z of the top the bottom has just risen off, its edge pressed: the gripper
+        moves over from there (`_shift_over`) and comes down slowly from 2 cm above that top
+        only (from above everything, a landing again took 5.5 s; the top stays where it was).
         """
         p = self.params
         z0 = self.workcell.table_height
         yield _Grip("open", p.open_width_m)
-        if not (yield from self._move_above(point, yaw)):
-            return None
         highest = z0 + self.workcell.max_object_height + 0.01
+        if over_top is not None and (yield from self._shift_over(point, over_top)):
+            highest, near = min(highest, over_top + 0.02), over_top if near is None else near
+        elif not (yield from self._move_above(point, yaw)):
+            return None
         least = h.min_height if h.min_height is not None else 0.0
         lowest = z0 + max(least, p.min_top_m) - 0.01
         if near is not None:
@@ -207,6 +217,23 @@ class FromAbove:
             yield from self._line_to(up, p.return_speed_m_s, "off the top", GuardSpec(ALL_PADS), check=False)
         self.feedback_message = f"top: {result.reason or 'nothing'}"
         return landed
+
+    def _shift_over(self, xy: np.ndarray, top: float) -> Iterator[_Step]:
+        """From just off a top felt here to over xy, the fingertips 2 cm above that top: straight
+        up, then a line across, guarded (a finger's outer face held back: False, and nothing
+        moved across). No planned move above everything: the fingers pass over that top only."""
+        p = self.params
+        z = top + 0.02 + TIP_BELOW_TCP
+        yield from self._rise(z)
+        yield from self._line_to(
+            np.array([xy[0], xy[1], z]),
+            p.return_speed_m_s,
+            "across",
+            GuardSpec(ALL_PADS, wrench_force_n=p.wrench_force_n),
+            against=True,
+        )
+        result = self._result
+        return result is not None and not result.touched and not result.reason.startswith("no line")
 
     def _stopped_finger(self, result: _Result) -> np.ndarray:
         """The xy of the finger whose taxels stopped a move (the left finger is the tool's +y)."""

@@ -64,6 +64,16 @@ def _localized(episode, scn, h: Hypothesis, seconds: float, localize_class=None)
     return found
 
 
+class _CountingMovesAbove(_NoLowApproach):
+    """From above only, counting the planned moves above everything."""
+
+    moves_above = 0
+
+    def _move_above(self, xy, yaw):
+        type(self).moves_above += 1
+        return (yield from super()._move_above(xy, yaw))
+
+
 def test_from_above_a_top_met_at_the_bottoms_edge_is_found_and_the_outline_probed(tmp_path):
     scn = scenario(tmp_path, [BOX], region=(0.79, 0.81, -0.01, 0.01), budget=150)
     episode = started(scn)
@@ -75,7 +85,11 @@ def test_from_above_a_top_met_at_the_bottoms_edge_is_found_and_the_outline_probe
         # gripper's bottom (10 cm along that line) lands on the top's near edge only.
         guess = centre - 0.06 * radial
         h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 1, (0.1, 0.04), tuple(radial))
-        found = _localized(episode, scn, h, 150)
+        _CountingMovesAbove.moves_above = 0
+        found = _localized(episode, scn, h, 150, _CountingMovesAbove)
+        # One move above everything, to the first landing: the landing again over where the top
+        # pressed, and the fingers' way to their first straddle, start from just above that top.
+        assert _CountingMovesAbove.moves_above == 1
         # The fingers came down either side of it and met its sides, not onto its top (before:
         # no touch at all, and the landing point, 6 cm off, taken for its centre).
         assert found.localized and found.probes >= 2

@@ -68,17 +68,23 @@ class FromAbove:
         offsets = [0.0]
         for k in range(1, int(reach / p.landing_step_m + 0.5) + 1):
             offsets += [k * p.landing_step_m, -k * p.landing_step_m]
-        landed, tried = yield from self._first_top(h, [guess + along * axis for along in offsets], yaw)
+        points = [guess + along * axis for along in offsets]
+        landed, tried = yield from self._first_top(h, points, yaw, shift=True)
         if landed is None:
             yield from self._rise_clear()
             return None if tried else h
         return (yield from self._fingers(h, landed.at, [], landed.top, line_yaw, over_top=landed.top))
 
     def _first_top(
-        self, h: Hypothesis, points: list[np.ndarray], yaw: float, near: float | None = None
+        self,
+        h: Hypothesis,
+        points: list[np.ndarray],
+        yaw: float,
+        near: float | None = None,
+        shift: bool = False,
     ) -> Iterator[_Step]:
         """Land at each point in turn (but on another hypothesis' top) until a landing meets a
-        top: (that `_Landed`, or None; how many points were tried)."""
+        top: (that `_Landed`, or None; how many points were tried). `shift`: see `_landing_from`."""
         tried = 0
         for point in points:
             if self._over_budget():
@@ -86,7 +92,7 @@ class FromAbove:
             if any(_inside(tuple(point), x, 0.03) for x in self._hypotheses() if x.name != h.name):
                 continue  # that is another object's top
             tried += 1
-            landed = yield from self._landing_from(point, yaw, h, near)
+            landed = yield from self._landing_from(point, yaw, h, near, shift)
             if landed is not None:
                 return landed, tried
         return None, tried
@@ -112,7 +118,7 @@ class FromAbove:
         return None if landed is None else (landed.at, landed.top)
 
     def _landing_from(
-        self, point: np.ndarray, yaw: float, h: Hypothesis, near: float | None = None
+        self, point: np.ndarray, yaw: float, h: Hypothesis, near: float | None = None, shift: bool = False
     ) -> Iterator[_Step]:
         """Pad 10 landed on a top at point, or where the landings there lead (`at`: its centre),
         or None if none met a top.
@@ -121,13 +127,17 @@ class FromAbove:
         pressed, until the top presses near the middle (its centre). A finger stopped on
         something: a top stands under that finger; the bottom lands there (unless the bottom
         has felt a top already: a finger then met its rim). `near`: the top's z, if felt already.
+        `shift`: the landings again move over from just off the top (`_body_top`'s `over_top`);
+        from above only: the cane tip's search along the line across keeps landing from above
+        everything (there a shifted landing put a fingertip onto a can's top at 96 N, in
+        `test_a_top_felt_beside_the_fingers_strip_is_looked_for_along_the_line_across`).
         """
         landed = yield from self._body_top(point, yaw, h, near)
         for _ in range(2):
             if landed is None or np.linalg.norm(landed.at - point) < 0.02 or self._over_budget():
                 break
             point = landed.at
-            again = yield from self._body_top(point, yaw, h, near, over_top=landed.top)
+            again = yield from self._body_top(point, yaw, h, near, over_top=landed.top if shift else None)
             if again is not None and (again.top is not None or landed.top is None):
                 landed = again
             elif landed.top is None:

@@ -52,6 +52,10 @@ class LocalizeParams(BaseModel):
     # arm's line (and a side where the centre is in doubt across it), then the fingers straddle.
     # "from_above": the gripper's soft bottom lands on its top, along the line the sweep left in
     # doubt, 5 cm apart, and where the top pressed on the bottom the fingers straddle: quicker
-    # (each low cane-tip landing costs a rise, a move above everything and a slow lowering).
+    # (each low cane-tip landing costs a rise, a move above everything and a slow lowering;
+    # three_objects seeds 7-16, haptic: see the README), but not for
+    # fragile things: a guess 6 cm off puts a fingertip, 9 cm below the bottom and rigid, onto a
+    # top, and fragile seed 22's glass broke under it at 24 N. The cane tip's near side keeps the
+    # fingertips off every top.
     approach: Literal["cane_tip", "from_above"] = "cane_tip"
     top_by_gripper: bool = True  # the gripper's bottom finds the top (else pad 8 from the cane tip)

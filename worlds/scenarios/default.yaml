@@ -15,7 +15,6 @@ world:
     - {name: can, shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3, color: [0.8, 0.2, 0.2, 1]}
     - {name: box, shape: box, size: [0.06, 0.06, 0.18], mass: 0.25, yaw_deg: [-180, 180], color: [0.2, 0.4, 0.8, 1]}
     - {name: tall_can, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1, color: [0.2, 0.7, 0.3, 1]}
-skills: {localize: {approach: from_above}}  # the gripper lands on each top first (no cane tip)
 budget: {robot_time_s: 600}
 variants:
   haptic: {skills: {grasp: {haptic_feedback: true}}}

@@ -15,7 +15,6 @@ world:
     - {name: box, shape: box, size: [[0.05, 0.08], [0.05, 0.08], [0.15, 0.22]], mass: [0.2, 0.35], friction: [0.8, 1.0]}
     - {name: bottle, shape: cylinder, radius: [0.025, 0.035], height: [0.20, 0.25], mass: [0.1, 0.2], friction: [0.8, 1.0]}
     - {name: carton, shape: box, size: [[0.04, 0.10], [0.04, 0.10], [0.10, 0.18]], mass: [0.15, 0.35], friction: [0.8, 1.0]}
-skills: {localize: {approach: from_above}}  # the gripper lands on each top first (no cane tip)
 budget: {robot_time_s: 900}
 variants:
   haptic: {skills: {grasp: {haptic_feedback: true}}}

@@ -18,8 +18,7 @@ world:
     - {shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}
     - {shape: box, size: [0.06, 0.06, 0.18], mass: 0.25, yaw_deg: [-180, 180]}
     - {shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1}
-# per-skill parameter overrides: the gripper lands on each top first (no cane tip)
-skills: {localize: {approach: from_above}}
+skills: {}                  # per-skill parameter overrides
 budget: {robot_time_s: 600}
 variants:                   # named overrides, compared side by side in trials
   haptic: {skills: {grasp: {haptic_feedback: true}}}

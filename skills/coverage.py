@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skills.sweep_plan import LANDING_REACH_M, ArmShape, SweepParams, footprint, heading
+from skills.sweep_plan import ArmShape, SweepParams, footprint, heading, object_reach
 from skills.workcell import Workcell
 
 FREE_MARGIN_M = 0.015  # stopping overshoot and pad compression: a touched object's centre may be this near
@@ -53,7 +53,7 @@ class CoverageMap:
     def __init__(self, workcell: Workcell, params: SweepParams, pads: tuple[int, ...] = tuple(range(11))):
         self.params = params
         self.pads = pads
-        self.reach = workcell.region_reach + LANDING_REACH_M  # the arcs' pace is set there
+        self.reach = object_reach(workcell)
         c = params.cell_m
         xs = np.arange(workcell.region_x[0] + c / 2, workcell.region_x[1], c)
         ys = np.arange(workcell.region_y[0] + c / 2, workcell.region_y[1], c)
@@ -362,7 +362,7 @@ class CoverageMap:
     def _pass_seconds(self, plan: PassPlan, fp) -> float:
         """About how long a pass takes: its landing and rise, and its outermost pad's way."""
         outer = float(np.max(fp.rho + fp.width)) if len(fp.rho) else 1.0
-        outer = min(outer, self.reach)  # (`speed_scale`)
+        outer = min(outer, self.reach)  # no pad beyond it sets the pace (`skills.sweep.speed_scale`)
         sweep = abs(plan.heading_to - plan.heading_from) * outer / self.params.speed_m_s
         return PASS_OVERHEAD_S + sweep
 

@@ -387,7 +387,7 @@ def plan_grasp(
     `wrist_yaw`: the closing direction the tool has now, where it stays to grasp (the fingers
     around the object already): the closing yaw nearest it, and a round footprint along it.
     `q_now`: the arm's configuration now; the grasp then turns joint 6 as little as it can
-    (a half turn at most: the gripper is symmetric). Without it, joint 6 goes near its home
+    (a quarter turn at most: the gripper is symmetric). Without it, joint 6 goes near its home
     angle: seed 7's approach from the bin unwound it by 6.8 rad, 2 s of robot time.
 
     Raises:
@@ -404,9 +404,12 @@ def plan_grasp(
     top = table_z + target.height
     pre_z = top + params.pregrasp_clearance_m + TIPS_BELOW_TCP
     reason = "no candidate"
-    home_yaw = tool_y_yaw(q_ref) if q_now is not None else _nearest_half_turn(tool_y_yaw(q_ref), 0.0)
     if wrist_yaw is not None:
         home_yaw = wrist_yaw
+    elif q_now is not None:
+        home_yaw = tool_y_yaw(q_ref)
+    else:
+        home_yaw = _nearest_half_turn(tool_y_yaw(q_ref), 0.0)
     for yaw, width in closing_candidates(target, home_yaw, stay=wrist_yaw is not None):
         if width + 0.004 > MAX_OPENING:
             reason = f"{width * 100:.1f} cm across is wider than the gripper opens"

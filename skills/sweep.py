@@ -47,6 +47,7 @@ from skills.sweep_plan import (
     clearance,
     heading,
     hover_shape,
+    object_reach,
     pan_for,
     plan_arcs,
     tip_shapes,
@@ -216,9 +217,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         inner = math.hypot(min(max(0.0, xs[0]), xs[1]), min(max(0.0, ys[0]), ys[1]))
         self._hover_radius = max(0.3, inner - 0.1)
         self._hover_height = workcell.max_object_height + self.params.hover_clearance_m
-        # Nothing stands further out than the region's farthest centre and the size class's reach
-        # from it: the arcs swing at the speed a touch there would have.
-        self._reach = workcell.region_reach + LANDING_REACH_M
+        self._reach = object_reach(workcell)  # the arcs swing at the speed a touch there would have
         self._tallest = workcell.max_object_height + TOP_BRUSH_M  # pads below this may meet a top
 
     def setup(self, **kwargs) -> None:

@@ -97,10 +97,16 @@ class SweepParams(BaseModel):
     ee_move_speed_m_s: float = Field(0.5, gt=0.0)  # above everything expected
 
 
+LANDING_REACH_M = 0.085  # an object of the size class (12 cm across) reaches this far from its centre
 # A footprint keeps the pads whose bottom is 1 cm below the height it is asked for; asked for the
 # tallest top plus this, it keeps every pad that may brush the tallest object's rim.
-LANDING_REACH_M = 0.085  # an object of the size class (12 cm across) reaches this far from its centre
 TOP_BRUSH_M = 0.02
+
+
+def object_reach(workcell: Workcell) -> float:
+    """How far from the base axis an object may reach: its centre in the region, its footprint up
+    to a size-class box corner beyond (1.14 m in three_objects). The arcs' pace is set there."""
+    return workcell.region_reach + LANDING_REACH_M
 
 
 def heading(pan: float) -> float:

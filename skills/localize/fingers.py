@@ -79,9 +79,8 @@ class FingerProbes:
         order = order[: p.directions]
         # The first straddle, along the line, is safe wherever the object is across it; slide
         # across until the taxels say the fingers' strip runs through the middle of the outline.
-        if not (over_top is not None and (yield from self._over_top_to(centre, over_top, yaw0))) and not (
-            yield from self._move_above(centre, yaw0)
-        ):  # no path, or stopped on the way
+        arrived = over_top is not None and (yield from self._over_top_to(centre, over_top, yaw0))
+        if not arrived and not (yield from self._move_above(centre, yaw0)):  # no path, or stopped
             return self._refined(h, None, centre, height, len(supports))
         landed_at = centre  # where a top under pad 10 was met, if find_top
         if find_top:

@@ -176,7 +176,8 @@ class FromAbove:
         yield _Grip("open", p.open_width_m)
         highest = z0 + self.workcell.max_object_height + 0.01
         if over_top is not None and (yield from self._shift_over(point, over_top)):
-            highest, near = min(highest, over_top + 0.02), over_top if near is None else near
+            highest = min(highest, over_top + 0.02)
+            near = over_top if near is None else near
         elif not (yield from self._move_above(point, yaw)):
             return None
         least = h.min_height if h.min_height is not None else 0.0

@@ -53,8 +53,8 @@ class LocalizeParams(BaseModel):
     # "from_above": the gripper's soft bottom lands on its top, along the line the sweep left in
     # doubt, 5 cm apart, and where the top pressed on the bottom the fingers straddle: quicker
     # (each low cane-tip landing costs a rise, a move above everything and a slow lowering;
-    # three_objects seeds 7-16, haptic: see the README), but not for
-    # fragile things: a guess 6 cm off puts a fingertip, 9 cm below the bottom and rigid, onto a
+    # three_objects seeds 7-16, haptic: 77.8 s per object against 81.2 s), but not for fragile
+    # things: a guess 6 cm off puts a fingertip, 9 cm below the bottom and rigid, onto a
     # top, and fragile seed 22's glass broke under it at 24 N. The cane tip's near side keeps the
     # fingertips off every top.
     approach: Literal["cane_tip", "from_above"] = "cane_tip"

@@ -74,36 +74,42 @@ class _CountingMovesAbove(_NoLowApproach):
         return (yield from super()._move_above(xy, yaw))
 
 
-def test_from_above_a_top_met_at_the_bottoms_edge_is_found_and_the_outline_probed(tmp_path):
-    scn = scenario(tmp_path, [BOX], region=(0.79, 0.81, -0.01, 0.01), budget=150)
+def _from_short(tmp_path, spec: str, localize_class):
+    """Localize one object from a lone cane contact's hypothesis: 6 cm short along the arm,
+    doubtful along it. The object, its true centre, what was found, and the judge's report."""
+    scn = scenario(tmp_path, [spec], region=(0.79, 0.81, -0.01, 0.01), budget=150)
     episode = started(scn)
     try:
-        box = episode.judge.world.objects[0]
-        centre = np.array(box.initial_position[:2])
+        obj = episode.judge.world.objects[0]
+        centre = np.array(obj.initial_position[:2])
         radial = centre / np.linalg.norm(centre)
-        # A lone cane contact's hypothesis: 6 cm short along the arm, doubtful along it. The
-        # gripper's bottom (10 cm along that line) lands on the top's near edge only.
         guess = centre - 0.06 * radial
         h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 1, (0.1, 0.04), tuple(radial))
-        _CountingMovesAbove.moves_above = 0
-        found = _localized(episode, scn, h, 150, _CountingMovesAbove)
-        # One move above everything, to the first landing: the landing again over where the top
-        # pressed, and the fingers' way to their first straddle, start from just above that top.
-        assert _CountingMovesAbove.moves_above == 1
-        # The fingers came down either side of it and met its sides, not onto its top (before:
-        # no touch at all, and the landing point, 6 cm off, taken for its centre).
-        assert found.localized and found.probes >= 2
-        assert math.dist(found.position, centre) < 0.01
-        # Then across as well (before: one closing direction only, no outline fitted): a box,
-        # its sides and its yaw (10 deg; a square's yaw is known modulo 90 deg).
-        assert found.shape == "box"
-        assert np.allclose(found.size, (0.06, 0.06), rtol=0.1)
-        assert abs((math.degrees(found.yaw) - 10.0 + 45.0) % 90.0 - 45.0) < 6.0
-        assert found.height == pytest.approx(box.height, abs=0.01)
+        found = _localized(episode, scn, h, 150, localize_class)
         report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01
     finally:
         episode.client.disconnect()
+    return obj, centre, found, report
+
+
+def test_from_above_a_top_met_at_the_bottoms_edge_is_found_and_the_outline_probed(tmp_path):
+    # The gripper's bottom (10 cm along the arm's line) lands on the top's near edge only.
+    _CountingMovesAbove.moves_above = 0
+    box, centre, found, report = _from_short(tmp_path, BOX, _CountingMovesAbove)
+    # One move above everything, to the first landing: the landing again over where the top
+    # pressed, and the fingers' way to their first straddle, start from just above that top.
+    assert _CountingMovesAbove.moves_above == 1
+    # The fingers came down either side of it and met its sides, not onto its top (before:
+    # no touch at all, and the landing point, 6 cm off, taken for its centre).
+    assert found.localized and found.probes >= 2
+    assert math.dist(found.position, centre) < 0.01
+    # Then across as well (before: one closing direction only, no outline fitted): a box,
+    # its sides and its yaw (10 deg; a square's yaw is known modulo 90 deg).
+    assert found.shape == "box"
+    assert np.allclose(found.size, (0.06, 0.06), rtol=0.1)
+    assert abs((math.degrees(found.yaw) - 10.0 + 45.0) % 90.0 - 45.0) < 6.0
+    assert found.height == pytest.approx(box.height, abs=0.01)
+    assert not report["toppled"] and report["max_moved_m"] < 0.01
 
 
 CAN = "{name: can, shape: cylinder, radius: 0.04, height: 0.2, mass: 0.3, friction: 0.9}"
@@ -157,24 +163,14 @@ class _FromAboveFirst(LocalizeHypotheses):
 
 
 def test_the_approach_from_above_lands_on_the_top_first_and_finds_the_outline(tmp_path):
-    """three_objects' setting: no cane tip at all, the gripper's bottom finds the top along the
-    line the sweep was unsure of (the guess 6 cm short of the can), and the fingers its outline."""
-    scn = scenario(tmp_path, [CAN], region=(0.79, 0.81, -0.01, 0.01), budget=150)
-    episode = started(scn)
-    try:
-        can = episode.judge.world.objects[0]
-        centre = np.array(can.initial_position[:2])
-        radial = centre / np.linalg.norm(centre)
-        guess = centre - 0.06 * radial
-        h = Hypothesis("h0", tuple(guess), (0.06, 0.06), 0.0, None, 0.05, 0.5, 1, (0.1, 0.04), tuple(radial))
-        found = _localized(episode, scn, h, 150, _FromAboveFirst)
-        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01, found
-        assert np.allclose(found.size, (0.08, 0.08), rtol=0.1)
-        assert found.height == pytest.approx(can.height, abs=0.01)
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01
-    finally:
-        episode.client.disconnect()
+    """The `approach` from_above: no cane tip at all, the gripper's bottom finds the top along
+    the line the sweep was unsure of (the guess 6 cm short of the can), and the fingers its
+    outline."""
+    can, centre, found, report = _from_short(tmp_path, CAN, _FromAboveFirst)
+    assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01, found
+    assert np.allclose(found.size, (0.08, 0.08), rtol=0.1)
+    assert found.height == pytest.approx(can.height, abs=0.01)
+    assert not report["toppled"] and report["max_moved_m"] < 0.01
 
 
 class _NumbFingers(_NoLowApproach):

@@ -14,6 +14,7 @@ Everything here comes from the robot's own joint angles and its model: no truth.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -202,8 +203,40 @@ class CoverageMap:
         no object. There the arm may come down briskly: nothing can stand under it.
         """
         fp = footprint(shape, max_height, reach_m, self.pads, inset=False)
-        uncovered = np.flatnonzero(~self.covered)  # only these can spoil it
+        return self._free_under(fp, np.flatnonzero(~self.covered), pan)
+
+    def _free_under(self, fp, uncovered: np.ndarray, pan: float) -> bool:
+        """No cell not covered (only these can spoil it) lies in a disc of fp at `pan`."""
         return not self.near_discs(uncovered, fp, heading(pan)).any()
+
+    def free_stretches(
+        self, shape: ArmShape, pan_a: float, pan_b: float, max_height: float, reach_m: float, min_free: float
+    ) -> list[tuple[float, bool]]:
+        """The sweep from pan_a to pan_b cut where the ground under it turns free or not.
+
+        (end pan, free) per stretch, in order. Free: at every pan of the stretch, sampled
+        every half degree, `landing_free` holds (nothing can stand within `reach_m` of a low
+        pad): there the arm may swing briskly. A free stretch shorter than `min_free` (rad) is
+        not worth the stop and start and sweeps at the gentle pace with its neighbours.
+        """
+        n = max(2, math.ceil(abs(pan_b - pan_a) / math.radians(0.5)) + 1)
+        pans = np.linspace(pan_a, pan_b, n)
+        fp = footprint(shape, max_height, reach_m, self.pads, inset=False)
+        uncovered = np.flatnonzero(~self.covered)
+        at = [self._free_under(fp, uncovered, float(pan)) for pan in pans]
+        free = [a and b for a, b in itertools.pairwise(at)]  # per step between samples
+        stretches: list[tuple[float, bool]] = []
+        k = 0
+        for is_free, group in itertools.groupby(free):
+            k += len(list(group))
+            end = float(pans[k])
+            if is_free and abs(end - (stretches[-1][0] if stretches else pan_a)) < min_free:
+                is_free = False
+            if stretches and stretches[-1][1] == is_free:
+                stretches[-1] = (end, is_free)
+            else:
+                stretches.append((end, is_free))
+        return stretches
 
     @staticmethod
     def _clear(fp, head: float, points: np.ndarray, distance: float) -> bool:

@@ -35,7 +35,7 @@ from robots.frames import pad_poses
 from robots.robot import Robot
 from robots.snapshot import MotionState
 from skills.contact import Contact, estimate_contact, pad_motion
-from skills.coverage import CoverageMap
+from skills.coverage import FREE_MARGIN_M, CoverageMap
 from skills.guards import GuardSpec, make_guard
 from skills.motion.timing import JointTrajectory, time_path
 from skills.move import motion_kind, still_moving
@@ -60,6 +60,7 @@ RAMP_SCALE = 0.5  # slow moves still accelerate at half the arm's limits
 STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straight up
 BACK_OFF_RAD = math.radians(40.0)  # a pass may back away this far from its stretch to land
 FREE_SEEK_RAD = math.radians(12.0)  # a pass may start this much further out to land quickly
+MIN_FREE_STRETCH_RAD = math.radians(4.0)  # a shorter stretch over free ground is not worth a stop and start
 
 Step = tuple[str, np.ndarray, float, bool]  # (what, joint target, speed scale, guarded)
 
@@ -470,14 +471,22 @@ class SweepTable(py_trees.behaviour.Behaviour):
     def _sweep_until_touch(self, shape: ArmShape, pan: float) -> Iterator[Step]:
         """Sweep towards `pan`; on a touch, back off and return (touch pan, hop pan); else None."""
         p = self.params
+        assert self.coverage is not None
         start = float(self._robot_q()[0])
-        target = shape.pose(pan)
-        yield (
-            f"{self._label}: sweep",
-            target,
-            speed_scale(self._robot_q(), target, p.speed_m_s, self._reach),
-            True,
+        stretches = self.coverage.free_stretches(
+            shape, start, pan, self._tallest, LANDING_REACH_M + FREE_MARGIN_M, MIN_FREE_STRETCH_RAD
         )
+        for end, free in stretches:
+            target = shape.pose(end)
+            speed = p.free_speed_m_s if free else p.speed_m_s
+            yield (
+                f"{self._label}: sweep",
+                target,
+                speed_scale(self._robot_q(), target, speed, self._reach),
+                True,
+            )
+            if self._touched:
+                break
         stop = float(self._robot_q()[0])
         assert self.coverage is not None
         self.coverage.mark_sweep(shape, start, stop)

@@ -52,6 +52,9 @@ class SweepParams(BaseModel):
 
     mode: Literal["whole_body", "ee_only"] = "whole_body"
     speed_m_s: float = Field(0.10, gt=0.0, le=0.5)  # at the pad's outermost point that can meet an object
+    # Where the sweeps showed the ground under every low pad free (a later look's arc between the
+    # gaps it is for), as briskly as a landing there: only what moved there since can be met.
+    free_speed_m_s: float = Field(0.35, gt=0.0, le=0.5)
     # (elbow height, wrist height) above the table per cane arc; arcs alternate direction.
     arcs: tuple[tuple[float, float], ...] = ((0.105, 0.095),)
     # The wrist radius of the tip shapes (m). The 0.50 m tip's low pads reach the region's inner

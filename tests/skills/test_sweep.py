@@ -111,6 +111,33 @@ def test_a_landing_is_quick_only_where_the_sweeps_showed_the_ground_free():
     assert cov.landing_free(cane, pan_for(outside), tallest, 0.085)
 
 
+def test_an_arc_is_brisk_only_where_every_pan_of_it_is_a_landing_the_sweeps_showed_free():
+    wc = workcell(scenario_stub())
+    cov = CoverageMap(wc, SweepParams())
+    cane = ArmShape("cane", 0.105, 0.095)
+    tallest, reach, short = wc.max_object_height, 0.1, math.radians(4.0)
+    a, b = pan_for(-0.9), pan_for(0.9)
+    cov.covered[:] = True
+    assert cov.free_stretches(cane, a, b, tallest, reach, short) == [(pytest.approx(b), True)]
+    cov.covered[(np.abs(cov.phi - 0.05) < 0.02) & (np.abs(cov.r - 0.7) < 0.02)] = False  # a gap
+    stretches = cov.free_stretches(cane, a, b, tallest, reach, short)
+    assert [free for _, free in stretches] == [True, False, True]
+    (fast_end, _), (slow_end, _), _ = stretches
+    assert pan_for(-0.9) < fast_end < pan_for(0.05) < slow_end < b  # the gap lies in the gentle one
+    for pan in np.linspace(a, fast_end, 40):
+        assert cov.landing_free(cane, pan, tallest, reach)
+    for pan in np.linspace(slow_end, b, 40):
+        assert cov.landing_free(cane, pan, tallest, reach)
+    assert not cov.landing_free(cane, pan_for(0.05), tallest, reach)
+    # A second gap further on: the free ground left beyond it, 8 deg, is worth a stop at 4 deg.
+    cov.covered[(np.abs(cov.phi - 0.05 - math.radians(30.0)) < 0.02) & (np.abs(cov.r - 0.7) < 0.02)] = False
+    assert [free for _, free in cov.free_stretches(cane, a, b, tallest, reach, short)] == [True, False, True]
+    longer = math.radians(8.5)
+    assert [free for _, free in cov.free_stretches(cane, a, b, tallest, reach, longer)] == [True, False]
+    cov.covered[:] = False
+    assert cov.free_stretches(cane, a, b, tallest, reach, short) == [(pytest.approx(b), False)]
+
+
 def test_gaps_at_every_reach_take_one_cane_pass_a_gap_at_one_reach_a_tip():
     wc = workcell(scenario_stub())
     cov = CoverageMap(wc, SweepParams())

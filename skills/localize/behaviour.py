@@ -390,7 +390,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
             return
         if z_tcp > tcp[2, 3] + 1e-3:
             yield from self._line_to(
-                np.array([tcp[0, 3], tcp[1, 3], z_tcp]), self.params.return_speed_m_s, "rise"
+                np.array([tcp[0, 3], tcp[1, 3], z_tcp]), self.params.rise_speed_m_s, "rise"
             )
 
     def _rise_clear(self) -> Iterator[_Step]:

@@ -26,8 +26,11 @@ class LocalizeParams(BaseModel):
     descend_speed_m_s: float = Field(0.12, gt=0.0)  # fingertips down beside a known object
     probe_speed_m_s: float = Field(0.04, gt=0.0)  # a finger pad towards a side (slower tips light ones)
     approach_probe_speed_m_s: float = Field(0.08, gt=0.0)  # up to 2 cm short of where a side may be
+    # Back along a way just travelled, across just above a top, a turn with the fingers open. At
+    # 0.3 m/s a can 11 cm across the line from its guess ended of unknown shape (test_localize).
     return_speed_m_s: float = Field(0.2, gt=0.0)
-    rise_speed_m_s: float = Field(0.3, gt=0.0)  # away from what was touched
+    # Straight up off what was touched, where nothing stands: the cane tip's rises and the fingers'.
+    rise_speed_m_s: float = Field(0.5, gt=0.0)
     taxel_force_n: float = Field(0.22, gt=0.0)  # on the strongest 3 x 3 block of taxels
     wrench_force_n: float = Field(5.0, gt=0.0)
     probe_below_top_m: float = Field(0.045, gt=0.0)  # fingertip pads this far below the top

@@ -44,6 +44,7 @@ AROUND_OFF_M = 0.015
 AROUND_HEIGHT_M = 0.01
 AROUND_ROOM_M = 0.005
 STAY_MARGIN_M = 0.015  # a box grasped across its wider side without turning: this much room per side
+WRIST_ROOM_RAD = 0.5  # joint 6 stays this far inside its limits after the carry to the bin
 SEARCH_STEP_M = 0.08  # how far the next look for an object not found goes along its uncertain direction
 
 
@@ -323,6 +324,23 @@ def closing_candidates(
     return options
 
 
+def wound_for_carry(q6: float, carry_turn: float) -> float:
+    """Joint 6 at q6 or half turns from it (the gripper is symmetric), nearest first, such that
+    it stays inside its limits when the carry, keeping the tool's yaw in the world, turns it
+    on with the base by carry_turn.
+
+    Every carry winds joint 6 on by the same sense of turn, and a grasp keeps what it has:
+    at seed 7's third carry it stood at 5.4 rad and needed 6.9, and the only pose above the
+    bin was a wrist flip, a 7 s carry instead of 4.
+    """
+    limit = rm.UPPER_LIMIT[5] - WRIST_ROOM_RAD
+    for k in sorted(range(-4, 5), key=lambda k: (abs(k), abs(q6 + k * math.pi))):
+        q = q6 + k * math.pi
+        if abs(q) <= limit and abs(q + carry_turn) <= limit:
+            return q
+    return q6
+
+
 def _nearest_half_turn(angle: float, reference: float) -> float:
     """The angle + k*pi nearest the reference (a parallel gripper is symmetric)."""
     return angle + math.pi * round((reference - angle) / math.pi)
@@ -387,8 +405,9 @@ def plan_grasp(
     `wrist_yaw`: the closing direction the tool has now, where it stays to grasp (the fingers
     around the object already): the closing yaw nearest it, and a round footprint along it.
     `q_now`: the arm's configuration now; the grasp then turns joint 6 as little as it can
-    (a quarter turn at most: the gripper is symmetric). Without it, joint 6 goes near its home
-    angle: seed 7's approach from the bin unwound it by 6.8 rad, 2 s of robot time.
+    (a quarter turn at most: the gripper is symmetric), or half a turn more where the carry
+    to the bin would take it past its limit (`wound_for_carry`). Without it, joint 6 goes
+    near its home angle: seed 7's approach from the bin unwound it by 6.8 rad, 2 s of robot time.
 
     Raises:
         GraspPlanError: the object is too wide for the gripper, or no candidate is
@@ -399,7 +418,8 @@ def plan_grasp(
     base = model.base_pose
     q_ref = reference_q(target.center_xy)
     if q_now is not None:
-        q_ref[5] = q_now[5]
+        carry_turn = reference_q(workcell.bin_position)[0] - q_ref[0]
+        q_ref[5] = wound_for_carry(float(q_now[5]), carry_turn)
     z = grasp_height(target, params, table_z)
     top = table_z + target.height
     pre_z = top + params.pregrasp_clearance_m + TIPS_BELOW_TCP

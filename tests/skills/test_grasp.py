@@ -27,6 +27,7 @@ from skills.grasp_plan import (
     fingers_around,
     grasp_height,
     plan_grasp,
+    reference_q,
 )
 from skills.grasp_state import GraspState, StateRule, classify, contact_centroid
 from skills.motion.poses import down_pose
@@ -220,10 +221,11 @@ def test_a_neighbour_in_the_fingers_way_turns_the_grasp() -> None:
     assert abs(float(np.dot(turned.closing_axis[:2], axis))) < 0.95
 
 
-@pytest.mark.parametrize("wrist", [-5.5, -2.0, 1.0, 4.0])
+@pytest.mark.parametrize("wrist", [-5.5, -2.0, 1.0, 3.5])
 def test_a_grasp_turns_the_wrist_it_has_by_a_quarter_turn_at_most(wrist: float) -> None:
     """From the arm as it stands (joint 6 wound round by carries), not from joint 6's home
-    angle: the gripper is symmetric, so no grasp needs more than a quarter turn."""
+    angle: the gripper is symmetric, so no grasp needs more than a quarter turn (where the
+    carry after it stays within joint 6's limits, as it does from each of these)."""
     can = ObjectEstimate("can", (0.7, 0.1), (0.07, 0.07), 0.0, 0.2, round=True)
     box = ObjectEstimate("box", (0.6, -0.2), (0.12, 0.06), math.radians(30), 0.18)
     q_now = np.array([math.pi + 0.2, -1.9, 1.9, -1.571, -1.571, wrist])
@@ -233,6 +235,29 @@ def test_a_grasp_turns_the_wrist_it_has_by_a_quarter_turn_at_most(wrist: float) 
         assert plan.grasp[:3, 2] == pytest.approx([0, 0, -1])
         if not target.round:  # still across the box's narrower side
             assert abs(math.cos(plan.closing_yaw - (target.yaw + math.pi / 2))) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("slot", range(6))
+def test_a_grasp_after_carries_unwinds_the_wrist_so_the_next_carry_needs_no_wrist_flip(slot: int) -> None:
+    """Every carry winds joint 6 on as the base turns to the bin; a grasp that kept 5.4 rad
+    left the carry above the bin only a pose with the wrist flipped (seed 7's third, 7 s)."""
+    from robots.kinematics import ik
+    from skills.place import PlaceParams, bin_slot
+
+    cell = _cell()
+    can = ObjectEstimate("can", (0.82, -0.2), (0.07, 0.07), 0.0, 0.2, round=True)
+    q_now = np.array([math.pi - 0.2, -1.9, 1.9, -1.571, -1.571, 5.4])
+    plan = plan_grasp(can, [can], cell, GraspParams(), q_now=q_now)
+    q = plan.q_pregrasp
+    assert abs(q[5] - (5.4 - math.pi)) <= math.pi / 2 + 1e-6  # half a turn back, and a quarter at most
+    # The carry's own pick above a slot: the tool's yaw kept in the world as the base turns.
+    xy = bin_slot(cell, slot, PlaceParams())
+    q_ref = reference_q(xy)
+    q_ref[5] = q[5] + (q_ref[0] - q[0])
+    above = down_pose((*xy, 0.45), plan.closing_yaw)
+    carried = ik(above, q_ref)[0]
+    assert carried[4] == pytest.approx(-math.pi / 2, abs=1e-6)  # wrist 2 as it was: no flip
+    assert abs(carried[5]) < 2 * math.pi
 
 
 def test_grasp_states_from_finger_forces() -> None:

@@ -396,9 +396,11 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 return None
             low = shape.pose(pan)
             here = self._robot_q()
-            # Outside the region (an arc's start), or over ground the sweeps passed freely,
-            # nothing can stand under the arm: briskly.
-            free = not check or self.coverage.landing_free(shape, pan, tallest, LANDING_REACH_M)
+            # Where the sweeps passed freely, or outside the region beyond an object's reach,
+            # nothing can stand under the arm: briskly. An arc's end is only 4 deg outside the
+            # region: explore seed 101's box, centred in the region's corner, reached under the
+            # forearm landing there briskly (a protective stop, 289 N).
+            free = self.coverage.landing_free(shape, pan, tallest, LANDING_REACH_M)
             speed = p.free_lower_speed_m_s if free else p.lower_speed_m_s
             yield f"{self._label}: lower", low, speed_scale(here, low, speed), True
             self._low = True

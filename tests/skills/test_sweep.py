@@ -20,6 +20,7 @@ from skills.sweep_plan import (
     footprint,
     heading,
     pan_for,
+    plan_arcs,
     tip_shapes,
 )
 from tasks.episode import workcell
@@ -109,6 +110,42 @@ def test_a_landing_is_quick_only_where_the_sweeps_showed_the_ground_free():
     cov.covered[:] = False
     outside = heading(pan_for(math.pi / 2))  # the arm over the table's side, outside the region
     assert cov.landing_free(cane, pan_for(outside), tallest, 0.085)
+
+
+def test_a_cane_arcs_end_just_outside_the_region_is_no_quick_landing_while_a_corner_object_may_reach_it():
+    """Explore seed 101: the arc's end, 4 deg outside the region, was taken for free ground, and
+    the forearm came down briskly onto a box centred in the region's corner (a protective stop
+    at 289 N). Outside the region is free only beyond an object's reach of its centres."""
+    wc = workcell(scenario_stub())
+    params = SweepParams()
+    (arc,) = plan_arcs(wc, params)
+    cov = CoverageMap(wc, params)  # nothing swept yet
+    tallest = wc.max_object_height + TOP_BRUSH_M
+    start, end = sorted((arc.pan_from, arc.pan_to), key=lambda pan: abs(heading(pan)))
+    assert abs(heading(end)) > max(abs(cov.phi))  # both ends lie outside the region's headings
+    assert not cov.landing_free(arc.shape, start, tallest, LANDING_REACH_M)  # 4 deg beyond its corner
+    assert cov.landing_free(arc.shape, end, tallest, LANDING_REACH_M)  # far beyond its side
+
+    class _At(SweepTable):
+        """The sweep's own landing steps, read off its plan without a robot."""
+
+        def _robot_q(self):
+            return arc.shape.pose(pan_for(0.0))  # standing low over the middle, away from both
+
+    def lowering_speed(pan: float) -> float:
+        sweep = _At("Sweep", wc, params)
+        sweep.coverage, sweep.bb.contacts = cov, []
+        steps = sweep._land(arc.shape, pan, 1.0, pan, check=False)  # an arc's end: no felt-object check
+        _, target, scale, _ = next(step for step in steps if step[0].endswith("lower"))
+        here = sweep._robot_q()
+        return next(
+            v
+            for v in (params.lower_speed_m_s, params.free_lower_speed_m_s)
+            if scale == speed_scale(here, target, v)
+        )
+
+    assert lowering_speed(start) == params.lower_speed_m_s
+    assert lowering_speed(end) == params.free_lower_speed_m_s
 
 
 def test_an_arc_is_brisk_only_where_every_pan_of_it_is_a_landing_the_sweeps_showed_free():

@@ -490,7 +490,6 @@ class SweepTable(py_trees.behaviour.Behaviour):
             if self._touched:
                 break
         stop = float(self._robot_q()[0])
-        assert self.coverage is not None
         self.coverage.mark_sweep(shape, start, stop)
         if not self._touched:
             return None

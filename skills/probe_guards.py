@@ -38,7 +38,8 @@ SETTLED_SHARE = 0.5  # of the probing limit, on that average
 
 
 def with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard:
-    """Add a finger-pad check to a guard: the strongest 3 x 3 block of taxels over the limit.
+    """Add a finger-pad check to a guard: the strongest 3 x 3 block of taxels over the limit,
+    in two taxel frames running.
 
     `rest` is the pads' reading untouched, best the mean of several (a single reading's
     noise would add to the touch's). Or over half the limit on the mean of the last eight
@@ -48,14 +49,24 @@ def with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard:
     """
     rest = np.asarray(rest, dtype=float)
     frames: deque[np.ndarray] = deque(maxlen=SETTLED_FRAMES)
+    over: deque[tuple[str, ...]] = deque([(), ()], maxlen=2)  # sides over the limit, last two frames
 
     def check(snap: Snapshot) -> str | None:
         # The finger pads first: a touch they feel is also in the wrist's wrench a moment later.
         load = window_load(snap.taxels, rest)
-        hit = [side for side, f in zip(("left", "right"), load, strict=True) if f > limit_n]
-        if hit:
-            return f"taxels {'+'.join(hit)} ({load.max():.2f} N)"
-        if not frames or frames[-1] is not snap.taxels:  # a new frame (each is a new array)
+        new = not frames or frames[-1] is not snap.taxels  # a new frame (each is a new array)
+        hit = tuple(side for side, f in zip(("left", "right"), load, strict=True) if f > limit_n)
+        if new:
+            over.append(hit)
+        else:
+            over[-1] = hit
+        # Over the limit in two frames running: the noise alone crosses it in one frame in
+        # 7,500 (a slide over nothing a false side every 75 s of probing; seed 18's centre went
+        # 12 cm off on one), in two running in none of 500,000; a real touch presses on harder.
+        held = [side for side in over[-1] if side in over[-2]]
+        if held:
+            return f"taxels {'+'.join(held)} ({load.max():.2f} N)"
+        if new:
             frames.append(snap.taxels)
         if len(frames) == SETTLED_FRAMES:
             mean = window_load(np.mean(frames, axis=0), rest)

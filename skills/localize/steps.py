@@ -18,7 +18,7 @@ from skills.sweep import speed_scale
 FINGER_HANG = rm.FINGER_LENGTH - rm.FINGERTIP_PAD_SIZE[2] / 2  # TCP to the gripper body's bottom (m)
 TIP_BELOW_TCP = rm.FINGERTIP_PAD_SIZE[2] / 2  # TCP to the fingertips' lower end (m)
 BODY_ABOVE_TCP = FINGER_HANG - rm.GRIPPER_BOTTOM_PAD  # TCP up to pad 10's bottom (m)
-TAXEL_DELAY_S = 0.013  # mean wait for the next taxel sample and control period after a touch
+TAXEL_DELAY_S = 0.023  # a touch is felt in two taxel frames (100 Hz) running, then a control period
 PAD_DELAY_S = 0.0  # a pad's 25 Hz sampling and lag, less the soft shell's give: about nothing (measured)
 TOP_DELAY_S = 0.03  # a pad lowered onto a top: its delay less what the soft shell gives
 PAD8 = 8

@@ -373,6 +373,30 @@ def test_the_taxel_guard_feels_a_light_held_touch_and_not_the_noise() -> None:
     assert stops["held, untouched"] == 0 and stops["felt"] >= 190, stops
 
 
+def test_the_taxel_guard_takes_one_frame_over_the_limit_for_noise_and_two_for_a_touch() -> None:
+    """A single frame's block over the 0.22 N limit is what the noise alone gives once in
+    7,500 frames (seed 18: a slide over nothing stopped on one, and the centre went 12 cm
+    off); a touch is over it in the frames that follow too."""
+    grid = TaxelGrid(TaxelParams())
+    rng = np.random.default_rng(7)
+    touch = grid.spread(np.array([0.01]), np.array([0.002]), np.array([0.3]))
+    for pressed in ((5,), (5, 6)):
+        rest = grid.read_untouched(rng, count=2 * 8).reshape(8, 2, 13, 6).mean(axis=0)
+        guard = with_taxels(None, rest, 0.22)
+        stops = []
+        for k in range(10):
+            frame = grid.read_untouched(rng, count=2)
+            if k in pressed:
+                frame[1] = np.maximum(frame[1] + touch, 0.0)
+            for _ in range(3):  # control periods see each 100 Hz frame a few times
+                stops.append((k, guard(SimpleNamespace(taxels=frame))))
+        stopped = [(k, r) for k, r in stops if r is not None]
+        if len(pressed) == 1:
+            assert stopped == [], stopped
+        else:
+            assert stopped and stopped[0][0] == 6 and stopped[0][1].startswith("taxels right ("), stopped
+
+
 def test_moves_from_above_keep_over_where_unfound_objects_may_stand() -> None:
     """From the gripper pointing down to a cane tip's hover, both above everything, the joints'
     straight line swings the wrist 5 cm down into the table's standing room (seed 11), where an

@@ -136,6 +136,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         self._result: _Result | None = None
         self._finger_on_top: np.ndarray | None = None  # where the last straddle's descent met a top
         self._held_ahead: tuple[float, float] | None = None  # a finger's outer face held back there
+        self._nothing_below = False  # the last landing on a top went down to the table untouched
         self._grip_since = 0.0
         self._hypothesis_start = 0.0
         self._taxel_history: deque[np.ndarray] = deque(maxlen=8)
@@ -254,16 +255,27 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
                 span = (centre - LOOK_ACROSS_M * v, centre + LOOK_ACROSS_M * v)
                 return (yield from self._outline_along(h, found, span, centre, supports, yaw0))
             # Nothing under its 10 cm: pad 8, 22 cm long across the line, looks wider.
+        empty = p.top_by_gripper and self._nothing_below
         pad_top = yield from self._top(h, u, s_in, pan)
         if pad_top is None:  # nothing under the pad: too low to feel from above, or not there
             return h.with_(
                 position=(float(centre[0]), float(centre[1])), localized=True, confidence=0.3, probes=1
             )
         top, *ends = pad_top
-        found = yield from self._fingers(h, centre, supports, top, yaw0)
         # The top lies somewhere under pad 8, 22 cm long across the line.
         near = (s_in + self._mid_half()) * u
         span = (near + (ends[0] @ v) * v, near + (ends[1] @ v) * v)
+        if empty:
+            # The open gripper went down to the table at the centre and met nothing: no object
+            # stands between its fingers there, and straddles there cannot feel one (seed 18:
+            # three, 30 s, and the budget ran out before the top). The bottom lands along the
+            # span first, where pad 8 felt the top; the straddles follow where it landed.
+            along = yield from self._top_along(h, span, top, centre)
+            if along is not None:
+                at, top = along
+                return (yield from self._fingers(h, at, supports, top, yaw0, follow_finger=False))
+            return (yield from self._fingers(h, centre, supports, top, yaw0))
+        found = yield from self._fingers(h, centre, supports, top, yaw0)
         return (yield from self._outline_along(h, found, span, centre, supports, yaw0))
 
     def _outline_along(

@@ -173,9 +173,11 @@ class FingerProbes:
                     # side and the top felt were not this object's.
                     away = np.asarray(held) - centre
                     past = np.asarray(held) + self._mid_half() * away / np.linalg.norm(away)
-                    return (
-                        yield from self._fingers(h, past, [], None, yaw0, find_top=True, follow_finger=False)
+                    beyond = yield from self._fingers(
+                        h, past, [], None, yaw0, find_top=True, follow_finger=False
                     )
+                    self._nothing_below = False  # what the landing past the face met: not the centre's
+                    return beyond
                 touches += found
                 if len(found) == 2:  # re-centre along this direction
                     mid = 0.5 * (np.dot(found[0].point, w) + np.dot(found[1].point, w))
@@ -280,11 +282,13 @@ class FingerProbes:
         descending speed while only they could meet something, slowly (`tip_top_speed_m_s`)
         once pad 10 is below the tallest top; the taxels guard the fingers all the way. A
         soft pad landing straight down on a top cannot tip, push or break anything. Where
-        the gripper ends when nothing was felt: the TCP at z_lowest.
+        the gripper ends when nothing was felt: the TCP at z_lowest (`_nothing_below` True:
+        no object stands between the open fingers).
         """
         z_max = self.workcell.table_height + self.workcell.max_object_height + 0.01
         guard = GuardSpec(ALL_PADS, wrench_force_n=self.params.wrench_force_n)
         assert self._robot is not None
+        self._nothing_below = False
         blips = 0
         stages = list(self._top_stages(z_max, z_lowest))
         while stages:
@@ -312,6 +316,7 @@ class FingerProbes:
                 stages.insert(0, (z, speed, what, taxels))
                 continue
             return float(self._tcp(result.snap)[2, 3]) + BODY_ABOVE_TCP + result.speed * TOP_DELAY_S
+        self._nothing_below = True
         return None
 
     def _bottom_still_pressed(self) -> Iterator[_Step]:

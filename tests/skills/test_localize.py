@@ -20,6 +20,7 @@ from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
 from skills.localize import LocalizeHypotheses
 from skills.localize.behaviour import _known_world
+from skills.localize.fingers import FingerProbes
 from skills.localize.params import LocalizeParams
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import standing_room
@@ -217,6 +218,28 @@ def test_a_top_felt_beside_the_fingers_strip_is_looked_for_along_the_line_across
         assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.015, found
         report = episode.judge.evaluate()["objects"][0]
         assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+
+
+def test_where_the_open_gripper_came_down_onto_nothing_the_fingers_straddle_no_more(tmp_path, monkeypatch):
+    """Seed 18: the gripper came down around the guess to the table and met nothing; pad 8
+    then felt a top somewhere along its 22 cm. Three straddles at the guess, 30 s, could feel
+    nothing there, and the hypothesis' budget ran out before the landings along the line
+    across found the can. Now they go first, and every straddle stands near the can."""
+    centres = []
+    straddle = FingerProbes._straddle
+
+    def recorded(self, centre, *args, **kwargs):
+        centres.append(np.array(centre, dtype=float))
+        return (yield from straddle(self, centre, *args, **kwargs))
+
+    monkeypatch.setattr(FingerProbes, "_straddle", recorded)
+    with _probing(tmp_path, CAN, across_m=0.11) as (episode, _, centre, _):
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.015, found
+        # The bottom's first landing along the line met the can's rim, 4-6 cm off its centre;
+        # the guess the gripper came down around stood 11 cm off.
+        assert centres and max(math.dist(c, centre) for c in centres) < 0.07, centres
 
 
 def test_a_fingers_side_edge_passing_a_box_corner_stops_before_tipping_it(tmp_path):

@@ -56,10 +56,8 @@ def with_taxels(guard: Guard | None, rest: np.ndarray, limit_n: float) -> Guard:
         load = window_load(snap.taxels, rest)
         new = not frames or frames[-1] is not snap.taxels  # a new frame (each is a new array)
         hit = tuple(side for side, f in zip(("left", "right"), load, strict=True) if f > limit_n)
-        if new:
+        if new:  # a frame seen again reads the same against the same rest
             over.append(hit)
-        else:
-            over[-1] = hit
         # Over the limit in two frames running: the noise alone crosses it in one frame in
         # 7,500 (a slide over nothing a false side every 75 s of probing; seed 18's centre went
         # 12 cm off on one), in two running in none of 500,000; a real touch presses on harder.

@@ -274,6 +274,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
             if along is not None:
                 at, top = along
                 return (yield from self._fingers(h, at, supports, top, yaw0, follow_finger=False))
+            # No landing met it either: the straddles at the centre, and their guess, as before.
             return (yield from self._fingers(h, centre, supports, top, yaw0))
         found = yield from self._fingers(h, centre, supports, top, yaw0)
         return (yield from self._outline_along(h, found, span, centre, supports, yaw0))

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from skills.sweep_plan import ArmShape, SweepParams, footprint, heading, object_reach
 from skills.workcell import Workcell
@@ -209,6 +210,31 @@ class CoverageMap:
         """No cell not covered (only these can spoil it) lies in a disc of fp at `pan`."""
         return not self.near_discs(uncovered, fp, heading(pan)).any()
 
+    def _free_at(self, fp, uncovered: np.ndarray, tree: cKDTree, pan: float) -> bool:
+        """`_free_under`, asking a k-d tree of the uncovered cells for each disc's nearest.
+
+        A sweep's free stretches test its every half degree (about 150 headings) against every
+        uncovered cell and disc: tested all against all, a tenth of an episode's CPU (seed 7,
+        under cProfile). A disc whose nearest cell is within a hair of it gets `near_discs`'s
+        exact test: on that cell first (almost always decisive), on all if it lies in the hair.
+        """
+        if len(uncovered) == 0:
+            return True
+        angle = fp.phi + heading(pan)
+        cx, cy = fp.rho * np.cos(angle), fp.rho * np.sin(angle)
+        hair = 1e-9
+        bound = float(fp.width.max()) + hair
+        dist, nearest = tree.query(np.stack([cx, cy], axis=1), distance_upper_bound=bound)
+
+        def in_disc(k: int, cells: np.ndarray) -> bool:
+            dx, dy = self.x[cells] - cx[k], self.y[cells] - cy[k]
+            return bool((np.sqrt(dx * dx + dy * dy) <= fp.width[k]).any())
+
+        for k in np.flatnonzero(dist <= fp.width + hair):
+            if in_disc(k, uncovered[[nearest[k]]]) or in_disc(k, uncovered):
+                return False
+        return True
+
     def free_stretches(
         self, shape: ArmShape, pan_a: float, pan_b: float, max_height: float, reach_m: float, min_free: float
     ) -> list[tuple[float, bool]]:
@@ -223,7 +249,8 @@ class CoverageMap:
         pans = np.linspace(pan_a, pan_b, n)
         fp = footprint(shape, max_height, reach_m, self.pads, inset=False)
         uncovered = np.flatnonzero(~self.covered)
-        at = [self._free_under(fp, uncovered, float(pan)) for pan in pans]
+        tree = cKDTree(np.stack([self.x[uncovered], self.y[uncovered]], axis=1))
+        at = [self._free_at(fp, uncovered, tree, float(pan)) for pan in pans]
         free = [a and b for a, b in itertools.pairwise(at)]  # per step between samples
         stretches: list[tuple[float, bool]] = []
         k = 0

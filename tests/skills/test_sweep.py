@@ -6,6 +6,9 @@ import math
 import numpy as np
 import py_trees
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial import cKDTree
 
 from skills.calibrate import CalibrateSkin
 from skills.contact import estimate_contact, pad_motion
@@ -146,6 +149,31 @@ def test_a_cane_arcs_end_just_outside_the_region_is_no_quick_landing_while_a_cor
 
     assert lowering_speed(start) == params.lower_speed_m_s
     assert lowering_speed(end) == params.free_lower_speed_m_s
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    r=st.floats(0.6, 0.95),
+    phi=st.floats(-0.5, 0.5),
+    gap=st.floats(0.02, 0.08),
+    kind=st.sampled_from(["cane", "tip"]),
+)
+def test_the_quick_free_ground_test_answers_as_the_test_of_every_cell_against_every_disc(r, phi, gap, kind):
+    # The k-d tree only picks which cells to test exactly: for any gap in the coverage and any
+    # heading, the same answer as every uncovered cell tested against every disc.
+    wc = workcell(scenario_stub())
+    cov = CoverageMap(wc, SweepParams())
+    cov.covered[:] = np.hypot(cov.x - r * math.cos(phi), cov.y - r * math.sin(phi)) > gap
+    shape = ArmShape("cane", 0.105, 0.095) if kind == "cane" else tip_shapes(SweepParams())[0]
+    fp = footprint(shape, wc.max_object_height, LANDING_REACH_M, cov.pads, inset=False)
+    uncovered = np.flatnonzero(~cov.covered)
+    tree = cKDTree(np.stack([cov.x[uncovered], cov.y[uncovered]], axis=1))
+    answers = []
+    for pan in np.linspace(pan_for(-0.9), pan_for(0.9), 61):
+        answers.append(cov._free_under(fp, uncovered, float(pan)))
+        assert cov._free_at(fp, uncovered, tree, float(pan)) == answers[-1], pan
+    if kind == "cane":
+        assert True in answers and False in answers  # the cane passes over the gap and beside it
 
 
 def test_an_arc_is_brisk_only_where_every_pan_of_it_is_a_landing_the_sweeps_showed_free():

@@ -21,7 +21,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from skills.sweep_plan import ArmShape, SweepParams, footprint, heading, object_reach
+from skills.sweep_plan import (
+    ArmShape,
+    SweepParams,
+    footprint,
+    heading,
+    object_reach,
+    pad_samples,
+    pose_footprint,
+)
 from skills.workcell import Workcell
 
 FREE_MARGIN_M = 0.015  # stopping overshoot and pad compression: a touched object's centre may be this near
@@ -205,6 +213,30 @@ class CoverageMap:
         """
         fp = footprint(shape, max_height, reach_m, self.pads, inset=False)
         return self._free_under(fp, np.flatnonzero(~self.covered), pan)
+
+    def free_descent(self, q_from: np.ndarray, q_to: np.ndarray, max_height: float, reach_m: float) -> float:
+        """How far (0 to 1) along the joint line q_from to q_to (a lowering, the base still)
+        `landing_free` holds at every pose: no pad below the tallest top within `reach_m` of
+        ground the sweeps have not shown free.
+
+        Down to there the arm may come briskly, as it moves above everything: nothing it could
+        meet stands under the pads low enough to meet it. Poses are tested a centimetre of pad
+        travel apart, from the top; the first one that fails ends the free part.
+        """
+        uncovered = np.flatnonzero(~self.covered)
+        if len(uncovered) == 0:
+            return 1.0
+        ends = [np.vstack([points for _, points, _, _ in pad_samples(q)]) for q in (q_from, q_to)]
+        travel = float(np.max(np.linalg.norm(ends[1] - ends[0], axis=1)))
+        tree = cKDTree(np.stack([self.x[uncovered], self.y[uncovered]], axis=1))
+        free = 0.0
+        for s in np.linspace(0.0, 1.0, max(2, math.ceil(travel / 0.01) + 1)):
+            q = q_from + s * (q_to - q_from)
+            fp = pose_footprint(q, max_height, reach_m, self.pads, inset=False)
+            if not self._free_at(fp, uncovered, tree, float(q[0])):
+                break
+            free = float(s)
+        return free
 
     def _free_under(self, fp, uncovered: np.ndarray, pan: float) -> bool:
         """No cell not covered (only these can spoil it) lies in a disc of fp at `pan`."""

@@ -401,8 +401,19 @@ class SweepTable(py_trees.behaviour.Behaviour):
             # region: explore seed 101's box, centred in the region's corner, reached under the
             # forearm landing there briskly (a protective stop, 289 N).
             free = self.coverage.landing_free(shape, pan, tallest, LANDING_REACH_M)
-            speed = p.free_lower_speed_m_s if free else p.lower_speed_m_s
-            yield f"{self._label}: lower", low, speed_scale(here, low, speed), True
+            if not free:
+                # Gently only from where a pad low enough to meet a top comes over ground the
+                # sweeps have not shown free: above that the lowering is as safe as the hover.
+                # A tenth or less is not worth the stop between. (Localization's cane-tip
+                # landings, beside the objects, had 6-20 % free in seed 7: left as they were.)
+                part = self.coverage.free_descent(here, low, tallest, LANDING_REACH_M)
+                if part > 0.1:
+                    mid = here + part * (low - here)
+                    yield f"{self._label}: lower", mid, speed_scale(here, mid, p.free_lower_speed_m_s), True
+                    here = self._robot_q()
+            if not self._touched:
+                speed = p.free_lower_speed_m_s if free else p.lower_speed_m_s
+                yield f"{self._label}: lower", low, speed_scale(here, low, speed), True
             self._low = True
             if not self._touched:
                 assert self.coverage is not None

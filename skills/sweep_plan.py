@@ -214,7 +214,7 @@ def outer_radius(q: np.ndarray) -> float:
     return max(math.hypot(T[0, 3], T[1, 3]) for T in pad_poses(q)[:10]) + 0.06
 
 
-def _pad_samples(
+def pad_samples(
     q: np.ndarray, step: float = 0.01, inset: bool = False
 ) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
     """Points along every pad (base frame): (pad, centre points (n, 3), bottom heights (n,), half-width).
@@ -249,7 +249,7 @@ def _pad_samples(
 def clearance(q: np.ndarray, min_radius: float) -> float:
     """The lowest pad bottom above the table over everything at least min_radius from the base axis."""
     lowest = math.inf
-    for _, points, bottom, radius in _pad_samples(q):
+    for _, points, bottom, radius in pad_samples(q):
         reach = np.hypot(points[:, 0], points[:, 1]) + radius
         far = reach >= min_radius
         if far.any():
@@ -287,9 +287,21 @@ def footprint(
     it they reach a little past the pads' flat ends (what a pass may touch). `above` keeps
     only the discs whose bottom is at least that high (a tip's raised forearm).
     """
-    q = shape.pose(math.pi)
+    return pose_footprint(shape.pose(math.pi), min_object_height, grow, pads, inset, above)
+
+
+def pose_footprint(
+    q: np.ndarray,
+    min_object_height: float,
+    grow: float,
+    pads: tuple[int, ...],
+    inset: bool = True,
+    above: float | None = None,
+) -> Footprint:
+    """`footprint` of any arm pose, its base turned to heading 0 (pose it with `heading(q[0])`)."""
+    q = np.array([math.pi, *q[1:]], dtype=float)
     rho, phi, width, which, lows = [], [], [], [], []
-    for pad, points, bottom, radius in _pad_samples(q, inset=inset):
+    for pad, points, bottom, radius in pad_samples(q, inset=inset):
         if pad not in pads:
             continue
         low = (bottom < min_object_height - 0.01) & (bottom > -0.005)

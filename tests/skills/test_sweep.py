@@ -24,6 +24,7 @@ from skills.sweep_plan import (
     heading,
     pan_for,
     plan_arcs,
+    pose_footprint,
     tip_shapes,
 )
 from tasks.episode import workcell
@@ -113,6 +114,43 @@ def test_a_landing_is_quick_only_where_the_sweeps_showed_the_ground_free():
     cov.covered[:] = False
     outside = heading(pan_for(math.pi / 2))  # the arm over the table's side, outside the region
     assert cov.landing_free(cane, pan_for(outside), tallest, 0.085)
+
+
+def test_a_landing_over_unswept_ground_comes_down_briskly_only_while_no_low_pad_is_over_it():
+    # A gap in the coverage under the forearm: the lowering is brisk down to where a pad low
+    # enough to meet a top first comes within an object's reach of the gap, gentle from there.
+    wc = workcell(scenario_stub())
+    params = SweepParams()
+    cov = CoverageMap(wc, params)
+    cov.covered[:] = True
+    cov.covered[np.hypot(cov.x - 0.75, cov.y) < 0.03] = False
+    cane, pan = ArmShape("cane", 0.105, 0.095), pan_for(0.0)
+
+    class _Hovering(SweepTable):
+        """The sweep's own landing steps, read off its plan without a robot: it hovers over pan."""
+
+        def _robot_q(self):
+            return self._hover_of(cane).pose(pan)
+
+    sweep = _Hovering("Sweep", wc, params)
+    sweep.coverage, sweep.bb.contacts = cov, []
+    hover, low = sweep._robot_q(), cane.pose(pan)
+    tallest, uncovered = sweep._tallest, np.flatnonzero(~cov.covered)  # (the landing covers the gap)
+    lowers = [step for step in sweep._land(cane, pan, 1.0, pan, check=False) if step[0].endswith("lower")]
+    (_, mid, brisk, _), (_, end, gentle, _) = lowers
+    assert np.allclose(end, low)
+    assert gentle == speed_scale(hover, low, params.lower_speed_m_s)  # (the test's robot stays at the hover)
+    assert brisk == speed_scale(hover, mid, params.free_lower_speed_m_s)
+
+    def over_the_gap(q: np.ndarray) -> bool:
+        fp = pose_footprint(q, tallest, LANDING_REACH_M, cov.pads, inset=False)
+        return bool(cov.near_discs(uncovered, fp, heading(pan)).any())
+
+    part = float(np.linalg.norm(mid - hover) / np.linalg.norm(low - hover))
+    assert 0.1 < part < 0.9
+    assert not any(over_the_gap(hover + s * (mid - hover)) for s in np.linspace(0.0, 1.0, 200))
+    # No needless gentle stretch: just below the brisk part, a low pad comes over the gap.
+    assert any(over_the_gap(hover + s * (low - hover)) for s in np.linspace(part, part + 0.03, 10))
 
 
 def test_a_cane_arcs_end_just_outside_the_region_is_no_quick_landing_while_a_corner_object_may_reach_it():

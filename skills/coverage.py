@@ -228,7 +228,7 @@ class CoverageMap:
             return 1.0
         ends = [np.vstack([points for _, points, _, _ in pad_samples(q)]) for q in (q_from, q_to)]
         travel = float(np.max(np.linalg.norm(ends[1] - ends[0], axis=1)))
-        tree = cKDTree(np.stack([self.x[uncovered], self.y[uncovered]], axis=1))
+        tree = self._tree(uncovered)
         free = 0.0
         for s in np.linspace(0.0, 1.0, max(2, math.ceil(travel / 0.01) + 1)):
             q = q_from + s * (q_to - q_from)
@@ -241,6 +241,10 @@ class CoverageMap:
     def _free_under(self, fp, uncovered: np.ndarray, pan: float) -> bool:
         """No cell not covered (only these can spoil it) lies in a disc of fp at `pan`."""
         return not self.near_discs(uncovered, fp, heading(pan)).any()
+
+    def _tree(self, cells: np.ndarray) -> cKDTree:
+        """A k-d tree of the cells' centres, for `_free_at`."""
+        return cKDTree(np.stack([self.x[cells], self.y[cells]], axis=1))
 
     def _free_at(self, fp, uncovered: np.ndarray, tree: cKDTree, pan: float) -> bool:
         """`_free_under`, asking a k-d tree of the uncovered cells for each disc's nearest.
@@ -281,7 +285,7 @@ class CoverageMap:
         pans = np.linspace(pan_a, pan_b, n)
         fp = footprint(shape, max_height, reach_m, self.pads, inset=False)
         uncovered = np.flatnonzero(~self.covered)
-        tree = cKDTree(np.stack([self.x[uncovered], self.y[uncovered]], axis=1))
+        tree = self._tree(uncovered)
         at = [self._free_at(fp, uncovered, tree, float(pan)) for pan in pans]
         free = [a and b for a, b in itertools.pairwise(at)]  # per step between samples
         stretches: list[tuple[float, bool]] = []

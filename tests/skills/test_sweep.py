@@ -8,7 +8,6 @@ import py_trees
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.spatial import cKDTree
 
 from skills.calibrate import CalibrateSkin
 from skills.contact import estimate_contact, pad_motion
@@ -205,7 +204,7 @@ def test_the_quick_free_ground_test_answers_as_the_test_of_every_cell_against_ev
     shape = ArmShape("cane", 0.105, 0.095) if kind == "cane" else tip_shapes(SweepParams())[0]
     fp = footprint(shape, wc.max_object_height, LANDING_REACH_M, cov.pads, inset=False)
     uncovered = np.flatnonzero(~cov.covered)
-    tree = cKDTree(np.stack([cov.x[uncovered], cov.y[uncovered]], axis=1))
+    tree = cov._tree(uncovered)
     answers = []
     for pan in np.linspace(pan_for(-0.9), pan_for(0.9), 61):
         answers.append(cov._free_under(fp, uncovered, float(pan)))

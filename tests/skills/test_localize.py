@@ -18,6 +18,7 @@ from robots import model as rm
 from robots.kinematics import wrist_turn
 from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
+from skills.hypothesis import Hypothesis
 from skills.localize import LocalizeHypotheses
 from skills.localize.behaviour import _known_world
 from skills.localize.fingers import FingerProbes
@@ -451,3 +452,18 @@ def test_moves_from_above_keep_over_where_unfound_objects_may_stand() -> None:
     assert result.ok and room.first_invalid(dense(result.path)) is None
     assert localize._world.first_invalid(dense(result.path)) is None
     assert "standing room" not in [o.name for o in localize._world.obstacles]
+
+
+def test_straddles_that_went_on_past_a_held_back_finger_and_found_nothing_end_the_hypothesis() -> None:
+    """Explore_four seed 222: the straddles went on past a finger held back, the gripper's
+    bottom landed there on nothing, and the look along the line across was asked about that
+    nothing: the episode crashed. Nothing found stays nothing (the hypothesis is dropped)."""
+    cell = Workcell(
+        (0.45, 0.0), (1.2, 0.9), 0.0, (-0.1, 0.8), (0.4, 0.3, 0.15), 0.01, (0.45, 0.98), (-0.38, 0.38), 0.25
+    )
+    h = Hypothesis("h0", (0.7, 0.0), (0.06, 0.06), 0.0)
+    span = (np.array([0.7, -0.1]), np.array([0.7, 0.1]))
+    steps = LocalizeHypotheses("Localize", cell)._outline_along(h, None, span, np.array([0.7, 0.0]), [], 0.0)
+    with pytest.raises(StopIteration) as stop:
+        next(steps)
+    assert stop.value.value is None

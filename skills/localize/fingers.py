@@ -177,7 +177,13 @@ class FingerProbes:
                         h, past, [], None, yaw0, find_top=True, follow_finger=False
                     )
                     self._nothing_below = False  # what the landing past the face met: not the centre's
-                    return beyond
+                    if beyond is not None:
+                        return beyond
+                    # No top past the face: what held it back was near the strip, not beyond it
+                    # (explore_four seed 222: a box's corner 6 cm across the line brushed the
+                    # finger's side edge). The straddles here once more, felt as they come, and
+                    # the top felt under the bottom is looked for along the line across.
+                    return (yield from self._fingers(h, centre, supports, top, yaw0, follow_finger=False))
                 touches += found
                 if len(found) == 2:  # re-centre along this direction
                     mid = 0.5 * (np.dot(found[0].point, w) + np.dot(found[1].point, w))

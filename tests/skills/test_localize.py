@@ -467,3 +467,18 @@ def test_straddles_that_went_on_past_a_held_back_finger_and_found_nothing_end_th
     with pytest.raises(StopIteration) as stop:
         next(steps)
     assert stop.value.value is None
+
+
+def test_a_finger_held_back_beside_the_strip_and_nothing_past_it_still_finds_the_box(tmp_path):
+    """Explore_four seed 222: the guess 7 cm across the line from a box turned -18 deg; the
+    gripper's bottom felt its rim, and a corner brushed the finger's side edge on the slide
+    away from the base, so the finger was held back with nothing beyond it. The straddles
+    started again past the face, met no top there, and the box was dropped. Now they come
+    back and the top felt is looked for along the line across."""
+    box = "{name: box, shape: box, size: [0.062, 0.066, 0.166], yaw_deg: -18, mass: 0.21, friction: 0.9}"
+    with _probing(tmp_path, box, across_m=0.07) as (episode, _, centre, _):
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+        assert found.shape == "box" and math.dist(found.position, centre) < 0.01, found
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01, report

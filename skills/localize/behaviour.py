@@ -282,7 +282,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
     def _outline_along(
         self,
         h: Hypothesis,
-        found: Hypothesis | None,
+        found: Hypothesis,
         span: tuple[np.ndarray, np.ndarray],
         tried: np.ndarray,
         supports: list[Support],
@@ -293,9 +293,8 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         and the fingers straddle there. Seeds 214 and 220 of explore_four: the guess stood 9
         and 12 cm across the line, from a contact anywhere along a lowered cane's pad, and
         the object ended a false positive and a miss. Where a top was landed on, the result
-        stands there, an outline found or not. None where the straddles, gone on past a finger
-        held back, found nothing there (explore_four seed 222 crashed on it)."""
-        if found is None or found.explains or found.height is None or self._over_budget():
+        stands there, an outline found or not."""
+        if found.explains or found.height is None or self._over_budget():
             return found
         top = self.workcell.table_height + found.height
         along = yield from self._top_along(h, span, top, tried)

@@ -18,7 +18,6 @@ from robots import model as rm
 from robots.kinematics import wrist_turn
 from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
-from skills.hypothesis import Hypothesis
 from skills.localize import LocalizeHypotheses
 from skills.localize.behaviour import _known_world
 from skills.localize.fingers import FingerProbes
@@ -163,14 +162,20 @@ BOTTLE = "{name: bottle, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1,
 CAN = "{name: can, shape: cylinder, radius: 0.04, height: 0.185, mass: 0.3, friction: 0.9}"
 
 
-def _finds_the_cylinder_unmoved(episode: Episode, centre: np.ndarray, diameter: float) -> None:
-    """The localization ends with a cylinder of that diameter within 1 cm of the truth, the
-    object neither tipped nor pushed (the judge's word)."""
+def _finds_it_unmoved(episode: Episode, centre: np.ndarray, shape: str, within: float = 0.01):
+    """The localization ends with one hypothesis of that shape within `within` of the truth,
+    the object neither tipped nor pushed 1 cm (the judge's word); the hypothesis."""
     assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
     report = episode.judge.evaluate()["objects"][0]
     assert not report["toppled"] and report["max_moved_m"] < 0.01, report
     (found,) = py_trees.blackboard.Blackboard.storage[KEY]
-    assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01
+    assert found.shape == shape and math.dist(found.position, centre) < within, found
+    return found
+
+
+def _finds_the_cylinder_unmoved(episode: Episode, centre: np.ndarray, diameter: float) -> None:
+    """`_finds_it_unmoved`, a cylinder of that diameter."""
+    found = _finds_it_unmoved(episode, centre, "cylinder")
     assert found.size[0] == pytest.approx(diameter, rel=0.1)
 
 
@@ -198,11 +203,7 @@ def test_a_top_felt_at_the_bottoms_edge_leads_the_fingers_over_the_object(tmp_pa
     hypothesis sure of where it stood across the line, so the gripper's bottom landed on the
     can's rim and the fingers straddled empty table. The wrench's side leads them to it."""
     with _probing(tmp_path, CAN, across_m=0.08) as (episode, _, centre, _):
-        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
-        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
-        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.01, found
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+        _finds_it_unmoved(episode, centre, "cylinder")
 
 
 @pytest.mark.parametrize(
@@ -214,11 +215,7 @@ def test_a_top_felt_beside_the_fingers_strip_is_looked_for_along_the_line_across
     pad 8 felt a top, the fingers' strip met no side, and the object ended a miss. Landings
     along the line across now find the top, and the fingers its outline there."""
     with _probing(tmp_path, spec, across_m=across) as (episode, _, centre, _):
-        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
-        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
-        assert found.shape == "cylinder" and math.dist(found.position, centre) < 0.015, found
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+        _finds_it_unmoved(episode, centre, "cylinder", within=0.015)
 
 
 def test_where_the_open_gripper_came_down_onto_nothing_the_fingers_straddle_no_more(tmp_path, monkeypatch):
@@ -249,11 +246,7 @@ def test_a_fingers_side_edge_passing_a_box_corner_stops_before_tipping_it(tmp_pa
     taxel is. It pushed the box aside at 1.3 N, square to the slide, and tipped it. The wrist's
     force across the tool, in any direction, stops the slide."""
     with _probing(tmp_path, BOX, across_m=0.09) as (episode, _, centre, _):
-        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
-        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
-        assert found.shape == "box" and math.dist(found.position, centre) < 0.01, found
+        _finds_it_unmoved(episode, centre, "box")
 
 
 class _StraddlesFrom(LocalizeHypotheses):
@@ -289,11 +282,7 @@ def test_a_finger_held_back_by_its_outer_face_leads_the_straddles_past_it(tmp_pa
             "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]
         )
         with_tree(episode, root)
-        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
-        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
-        assert found.shape == "box" and math.dist(found.position, centre) < 0.01, found
+        _finds_it_unmoved(episode, centre, "box")
     finally:
         episode.client.disconnect()
 
@@ -454,21 +443,6 @@ def test_moves_from_above_keep_over_where_unfound_objects_may_stand() -> None:
     assert "standing room" not in [o.name for o in localize._world.obstacles]
 
 
-def test_straddles_that_went_on_past_a_held_back_finger_and_found_nothing_end_the_hypothesis() -> None:
-    """Explore_four seed 222: the straddles went on past a finger held back, the gripper's
-    bottom landed there on nothing, and the look along the line across was asked about that
-    nothing: the episode crashed. Nothing found stays nothing (the hypothesis is dropped)."""
-    cell = Workcell(
-        (0.45, 0.0), (1.2, 0.9), 0.0, (-0.1, 0.8), (0.4, 0.3, 0.15), 0.01, (0.45, 0.98), (-0.38, 0.38), 0.25
-    )
-    h = Hypothesis("h0", (0.7, 0.0), (0.06, 0.06), 0.0)
-    span = (np.array([0.7, -0.1]), np.array([0.7, 0.1]))
-    steps = LocalizeHypotheses("Localize", cell)._outline_along(h, None, span, np.array([0.7, 0.0]), [], 0.0)
-    with pytest.raises(StopIteration) as stop:
-        next(steps)
-    assert stop.value.value is None
-
-
 def test_a_finger_held_back_beside_the_strip_and_nothing_past_it_still_finds_the_box(tmp_path):
     """Explore_four seed 222: the guess 7 cm across the line from a box turned -18 deg; the
     gripper's bottom felt its rim, and a corner brushed the finger's side edge on the slide
@@ -477,8 +451,4 @@ def test_a_finger_held_back_beside_the_strip_and_nothing_past_it_still_finds_the
     back and the top felt is looked for along the line across."""
     box = "{name: box, shape: box, size: [0.062, 0.066, 0.166], yaw_deg: -18, mass: 0.21, friction: 0.9}"
     with _probing(tmp_path, box, across_m=0.07) as (episode, _, centre, _):
-        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
-        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
-        assert found.shape == "box" and math.dist(found.position, centre) < 0.01, found
-        report = episode.judge.evaluate()["objects"][0]
-        assert not report["toppled"] and report["max_moved_m"] < 0.01, report
+        _finds_it_unmoved(episode, centre, "box")

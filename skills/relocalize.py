@@ -60,6 +60,9 @@ class PrepareRelocalize(_Keys):
             size=target.size_xy,
             yaw=target.yaw,
             uncertainty=RETRY_UNCERTAINTY_M,
+            # Probed round: a turn by the failed grasp changes nothing the grasp needs; a box's
+            # yaw it may have changed (`LocalizeParams.round_directions`).
+            shape="cylinder" if first is not None and first.shape == "cylinder" else "unknown",
         )
         self.bb.probe = [guess, *others]
         self.feedback_message = f"{target.name} near ({position[0]:.3f}, {position[1]:.3f})"

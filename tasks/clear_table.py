@@ -322,9 +322,11 @@ def object_subtree(
     )
     attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[])
     retry = Attempts("Attempts", attempt, attempts, final=("Where It Stands",))
-    # A retry needs where the object stands now; one closing direction pins that down to
-    # about 2 mm (three take 10 s more for the footprint, known already).
-    once = localize.model_copy(update={"directions": 1})
+    # A retry needs where the object stands now: for a cylinder one closing direction pins that
+    # down to about 2 mm (three take 10 s more for the footprint, known already). A box the
+    # failed grasp may have turned gets every direction (three_objects seed 74: a box turned
+    # 14 deg slipped out twice on the carry, relocalized in one direction at its old yaw).
+    once = localize.model_copy(update={"round_directions": 1})
     again = py_trees.composites.Sequence(
         "Retry",
         memory=True,

@@ -73,10 +73,11 @@ class FingerProbes:
         yield _Grip("open", p.open_width_m)
         touches: list[Touch] = []
         # Along the line first: the near side and the size class put the object between the fingers.
-        order = [0.0, math.pi / 2] + [
-            math.pi / 2 + k * math.pi / p.directions for k in range(1, p.directions - 1)
-        ]
-        order = order[: p.directions]
+        directions = p.directions
+        if h.shape == "cylinder" and p.round_directions is not None:
+            directions = p.round_directions
+        between = [math.pi / 2 + k * math.pi / directions for k in range(1, directions - 1)]
+        order = [0.0, math.pi / 2, *between][:directions]
         # The first straddle, along the line, is safe wherever the object is across it; slide
         # across until the taxels say the fingers' strip runs through the middle of the outline.
         arrived = over_top is not None and (yield from self._over_top_to(centre, over_top, yaw0))
@@ -101,7 +102,7 @@ class FingerProbes:
             yield from order
             # A box near 45 deg to every closing direction so far offers the fingers its corners
             # only, as a circle would: one more direction, into the widest gap, meets a face.
-            if p.directions >= 3 and _round_in_doubt(fit_footprint(touches, tuple(centre), supports)):
+            if directions >= 3 and _round_in_doubt(fit_footprint(touches, tuple(centre), supports)):
                 yield _widest_gap(order)
 
         for k, turn in enumerate(turns()):

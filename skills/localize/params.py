@@ -14,6 +14,9 @@ class LocalizeParams(BaseModel):
 
     open_width_m: float = Field(0.15, gt=0.0, le=0.16)
     directions: int = Field(3, ge=1, le=8)  # closing-axis directions: along, across, then diagonals
+    # ... for a hypothesis probed round already (a retry's): any turn leaves it as it was, so
+    # fewer may do. None: `directions`.
+    round_directions: int | None = Field(None, ge=1, le=8)
     max_half_width: float = Field(0.06, gt=0.0)  # the size class
     min_half_width: float = Field(0.02, gt=0.0)
     # Planned moves above everything expected, at the pads' fastest point (a path's slowest piece

@@ -26,36 +26,41 @@ KEYS = {
 }
 
 
-def _relocalize(tmp_path, offset: np.ndarray):
-    """Relocalize a can from an estimate `offset` from where it stands; (status, target, truth, report)."""
-    scn = scenario(tmp_path, [CAN], region=(0.69, 0.71, -0.01, 0.01), budget=120)
+BOX = "{name: box, shape: box, size: [0.06, 0.06, 0.18], mass: 0.25, friction: 0.9, yaw_deg: 20}"
+
+
+def _relocalize(tmp_path, offset: np.ndarray, obj: str = CAN, yaw: float = 0.0, first: list | None = None):
+    """Relocalize an object from an estimate `offset` from where it stands, at `yaw`, the first
+    look having found `first`; (status, root, target, truth, report, touches)."""
+    scn = scenario(tmp_path, [obj], region=(0.69, 0.71, -0.01, 0.01), budget=120)
     episode = started(scn)
     try:
-        can = episode.judge.world.objects[0]
-        centre = np.array(can.initial_position[:2])
-        stale = ObjectEstimate("h0", tuple(centre + offset), (0.07, 0.07), 0.0, 0.2, round=True)
+        thing = episode.judge.world.objects[0]
+        centre = np.array(thing.initial_position[:2])
+        size = (0.07, 0.07) if obj == CAN else (0.06, 0.06)
+        stale = ObjectEstimate("h0", tuple(centre + offset), size, yaw, 0.2, round=obj == CAN)
         root = py_trees.composites.Sequence(
             "Retry",
             memory=True,
             children=[
                 CalibrateSkin(),
                 Put(KEYS["target_key"], stale),
-                Put(KEYS["hypotheses_key"], []),
+                Put(KEYS["hypotheses_key"], first or []),
                 Put(KEYS["results_key"], []),
-                relocalize_subtree(workcell(scn), LocalizeParams(budget_s=60.0), KEYS),
+                relocalize_subtree(workcell(scn), LocalizeParams(budget_s=60.0, round_directions=1), KEYS),
             ],
         )
         with_tree(episode, root)
         status = run_until_done(episode, 120)
-        target = py_trees.blackboard.Blackboard.storage[KEYS["target_key"]]
+        storage = py_trees.blackboard.Blackboard.storage
         report = episode.judge.evaluate()["objects"][0]
-        return status, root, target, centre, report
+        return status, root, storage[KEYS["target_key"]], centre, report, storage[KEYS["touches_key"]]
     finally:
         episode.client.disconnect()
 
 
 def test_a_target_pushed_3_cm_is_found_where_it_stands_now(tmp_path):
-    status, _, target, centre, report = _relocalize(tmp_path, np.array([0.03, -0.01]))
+    status, _, target, centre, report, _ = _relocalize(tmp_path, np.array([0.03, -0.01]))
     assert status == Status.SUCCESS
     assert math.dist(target.center_xy, centre) < 0.01
     assert target.height == pytest.approx(0.2, abs=0.01)
@@ -63,11 +68,37 @@ def test_a_target_pushed_3_cm_is_found_where_it_stands_now(tmp_path):
 
 
 def test_a_target_no_longer_there_is_given_up(tmp_path):
-    status, root, target, centre, _ = _relocalize(tmp_path, np.array([0.0, 0.25]))
+    status, root, target, centre, *_ = _relocalize(tmp_path, np.array([0.0, 0.25]))
     assert status == Status.FAILURE
     adopt = next(b for b in root.iterate() if b.name == "Where It Stands")
     assert adopt.status == Status.FAILURE and adopt.feedback_message == GONE
     assert math.dist(target.center_xy, centre) > 0.2  # the stale estimate is left as it was
+
+
+def test_a_can_probed_round_before_is_relocalized_in_one_closing_direction(tmp_path):
+    from skills.hypothesis import Hypothesis
+
+    round_before = Hypothesis("h0", (0.7, 0.0), (0.07, 0.07), 0.0, localized=True, shape="cylinder")
+    offset = np.array([0.02, 0.01])
+    status, _, target, centre, _, touches = _relocalize(tmp_path, offset, first=[round_before])
+    assert status == Status.SUCCESS and math.dist(target.center_xy, centre) < 0.01
+    closing = {round(abs(float(t.direction[0])), 2) for t in touches}
+    assert len(touches) == 2 and len(closing) == 1, touches  # one closing axis: its yaw is nothing to find
+
+
+def test_a_box_the_failed_grasp_turned_is_found_at_its_new_yaw(tmp_path):
+    # three_objects seed 74: a box turned 14 deg by a failed grasp, relocalized at its old
+    # yaw in one closing direction, slipped out of the next two grasps.
+    from skills.hypothesis import Hypothesis
+
+    before = Hypothesis("h0", (0.7, 0.0), (0.06, 0.06), math.radians(6.0), localized=True, shape="box")
+    status, _, target, centre, report, _ = _relocalize(
+        tmp_path, np.array([0.01, -0.01]), BOX, math.radians(6.0), [before]
+    )
+    assert status == Status.SUCCESS and math.dist(target.center_xy, centre) < 0.01
+    turned = (math.degrees(target.yaw) - 20.0 + 45.0) % 90.0 - 45.0
+    assert abs(turned) < 4.0, math.degrees(target.yaw)
+    assert not report["toppled"] and report["max_moved_m"] < 0.01
 
 
 def test_an_estimate_far_from_where_the_object_was_found_is_not_believed():

@@ -87,6 +87,9 @@ RELIEF_M = 0.004
 LATERAL_TOLERANCE_M = 0.006  # a grip this far off the pads' centre line across them is re-made
 LATERAL_EDGE_EXTRA_M = 0.006  # beyond the offset read at a pad's edge (the object may stand further)
 MAX_LATERAL = 2  # off a contact that stopped a descent, at once
+LOPSIDED_N = 3.0  # one pad pressing this much harder than the other, both touching, is lopsided
+BALANCE_STEP_M = 0.0003  # the tool's step towards the harder pad (about 8 N of difference per mm)
+MAX_BALANCES = 6
 HEIGHT_STEP_M = 0.04  # lowering step when looking for an object whose top was never felt
 REGRIP_LIFT_M = 0.015  # after a re-grip, lift this much more to see whether it holds
 CARRY_GRIP_PER_WEIGHT = 2.0  # the weaker finger's force floor for the carry, per newton of weight
@@ -740,7 +743,8 @@ class CloseBlind(_GraspBehaviour):
 
 
 class CloseHaptic(_GraspBehaviour):
-    """Close by a ramped width until both pads touch, re-centring on a one-sided touch; regulate.
+    """Close by a ramped width until both pads touch, re-centring on a one-sided touch; regulate,
+    stepping the tool towards a pad that presses far harder than the other.
 
     Writes: grip (with the regulator's width and the settled force). FAILURE when the
     fingers close on nothing, or the grip never settles in the safe band.
@@ -876,10 +880,26 @@ class CloseHaptic(_GraspBehaviour):
                 params.settle_periods,
             )
             start = self.robot.time
+            lopsided = balances = 0
             while not regulator.settled:
                 yield
                 state, w = regulator.update(self.snap)
                 self.robot.set_gripper(w, GRIP_FORCE_FLOOR, 0.1)
+                weak, strong = float(np.min(regulator.forces)), float(np.max(regulator.forces))
+                lopsided = lopsided + 1 if weak > params.touch_n and strong - weak > LOPSIDED_N else 0
+                if lopsided >= params.settle_periods and balances < MAX_BALANCES:
+                    # Both pads press, one far harder, and no width evens them out: the tool stands
+                    # a fraction of a millimetre off the object's centre, and the table's friction
+                    # holds the object there (a can estimated 4 mm off, seeds 24 and 39: 8 N
+                    # against 2 N until the grip gave up). A step towards the harder finger.
+                    balances += 1
+                    lopsided = 0
+                    pressed = [round(float(f), 2) for f in regulator.forces]
+                    self.log.note(self.snap.time, "balance", forces_n=pressed)
+                    side = 1.0 if regulator.forces[0] > regulator.forces[1] else -1.0
+                    yield from self.move_line(
+                        model, side * BALANCE_STEP_M * grasp.closing_axis, 0.01, None, w, "balance"
+                    )
                 if self.robot.time - start > 3.0:
                     raise StepFailedError(
                         f"grip did not settle: {state.value}, forces {np.round(regulator.forces, 1)} N"

@@ -160,6 +160,19 @@ def test_a_recentre_the_other_finger_stopped_is_not_undone(tmp_path: Path) -> No
     assert out.verdict["objects"][0]["max_moved_m"] < 0.01
 
 
+def test_a_grip_one_pad_presses_far_harder_is_evened_out_by_stepping_towards_it(tmp_path: Path) -> None:
+    """A can estimated 4 mm off along the closing axis: the table holds it where the first
+    finger pushed it, 8 N against 2 N, and no width evens that out (seeds 24 and 39)."""
+    out = run_skills(one_object_scenario(tmp_path, CAN), pick(haptic=True), offset_xy=(0.004, 0.0))
+    assert out.status == Status.SUCCESS, out.reason
+    balances = [e["forces_n"] for e in out.events if e["event"] == "balance"]
+    assert balances and all(abs(a - b) > 3.0 for a, b in balances), balances
+    settled = next(e["forces_n"] for e in out.events if e["event"] == "grip settled")
+    assert abs(settled[0] - settled[1]) < 3.0
+    # Settled at the band's floor, it slips a few mm as the lift starts, until the check re-grips.
+    assert out.lifted_m > 0.02 and out.verdict["objects"][0]["max_moved_m"] < 0.005
+
+
 def test_haptic_force_regulation_keeps_a_glass_whole(tmp_path: Path) -> None:
     path = one_object_scenario(tmp_path, GLASS, "glass")
     blind = run_skills(path, pick(haptic=False))

@@ -184,11 +184,12 @@ def test_probing_a_light_tall_bottle_finds_it_without_tipping_it(tmp_path):
         _finds_the_cylinder_unmoved(episode, centre, 0.06)
 
 
-@pytest.mark.parametrize("sides", [1, 2])
+@pytest.mark.parametrize("sides", [0, 1, 2])
 def test_a_centre_in_doubt_across_the_line_is_put_right_by_the_side_probes(tmp_path, sides):
-    """A sweep can leave a hypothesis 10 cm off across the arm's line (seeds 7-12). One side
-    felt puts the middle within the size class's spread of half widths (2 cm) of the truth:
-    enough for the straddles to have the can between the fingers (and sooner than two)."""
+    """A sweep can leave a hypothesis 10 cm off across the arm's line (seeds 7-12). Without a
+    side probe the straddles' slides across and the landings along the line find the can;
+    one side felt puts the middle within the size class's spread of half widths (2 cm) of
+    the truth, enough for the straddles to have it between the fingers (and sooner than two)."""
     with _probing(tmp_path, CAN, across_m=0.07, doubt_across_m=0.1, side_probes=sides) as (
         episode,
         _,

@@ -230,9 +230,10 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         supports = [Support((float(u[0]), float(u[1])), s_in)]
         v = np.array([-u[1], u[0]])
         guess = (s_in + self._mid_half()) * u + float(np.dot(h.position, v)) * v
-        # With `side_probes`, its sides across the line, with wrist pad 9 (else 7) turning the
-        # base gently, where the sweep left the centre in doubt across the line; pad 7's comes
-        # only if pad 9's found none. By default none: the fingers find the sides themselves.
+        # Its sides across the line (`side_probes`, one by default), with wrist pad 9 (else 7)
+        # turning the base gently: only where the sweep left the centre in doubt across the line
+        # (the fingers' first straddle must have the object between its pads); else the fingers
+        # find the sides themselves. Pad 7's comes only if pad 9's found none.
         doubtful = p.side_probes > 0 and _doubt_across(h, v) > p.side_probe_doubt_m
         turns = (1.0, -1.0) if doubtful else ()
         sides = 0

@@ -49,16 +49,18 @@ class LocalizeParams(BaseModel):
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
     side_probe_doubt_m: float = Field(0.012, ge=0.0)  # pads feel the sides when the centre is less sure
-    # How many of those sides. None by default: the first straddle's slides across the line and,
-    # where a top was felt beside the fingers' strip, the landings along the line across find
-    # the object as well (three_objects seeds 7-26, haptic: 74.4 s per object without, 81.1 s
-    # with one). One puts the middle across the line within the size class's spread of half
-    # widths (2 cm) of the truth; two, to the width felt, take longer (122.5 s of localization
-    # per episode with two, 113.4 s with one, at e2f22ba).
-    side_probes: int = Field(0, ge=0, le=2)
+    # How many of those sides. One puts the middle across the line within the size class's
+    # spread of half widths (2 cm) of the truth, enough for the fingers' first straddle to have
+    # it between them; two, to the width felt, take longer (three_objects: 122.5 s of
+    # localization per episode with two, 113.4 s with one, at e2f22ba). None is quicker, and
+    # less sure: the straddles' slides across the line and the landings along it find the
+    # object, but an outline felt without that side may be off (three_objects seeds 7-56 at
+    # 75e3f86: haptic 75.0 s per object against 81.1 s, 148/150 binned against 149/150; 153
+    # grasp attempts against 149; seed 39's 7 cm can localized 4.9 cm off, and a blind grasp
+    # closed on nothing).
+    side_probes: int = Field(1, ge=0, le=2)
     # How a hypothesis is first met. "cane_tip": the cane tip's pads feel its near side along the
-    # arm's line (and, with `side_probes`, a side where the centre is in doubt across it), then
-    # the fingers straddle.
+    # arm's line (and a side where the centre is in doubt across it), then the fingers straddle.
     # "from_above": the gripper's soft bottom lands on its top, along the line the sweep left in
     # doubt, 5 cm apart, and where the top pressed on the bottom the fingers straddle: quicker
     # (each low cane-tip landing costs a rise, a move above everything and a slow lowering;

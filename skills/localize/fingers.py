@@ -82,7 +82,7 @@ class FingerProbes:
         # across until the taxels say the fingers' strip runs through the middle of the outline.
         arrived = over_top is not None and (yield from self._over_top_to(centre, over_top, yaw0))
         if not arrived and not (yield from self._move_above(centre, yaw0)):  # no path, or stopped
-            return self._refined(h, None, centre, height, len(supports))
+            return self._refined(h, None, centre, height, [], supports)
         landed_at = centre  # where a top under pad 10 was met, if find_top
         if find_top:
             felt = yield from self._land_on_top(centre, low + 0.02)
@@ -209,7 +209,7 @@ class FingerProbes:
                 return (yield from self._fingers(h, rim_centre, supports, rim_top, yaw0, follow_finger=False))
         if not (self.hand_off and self._last_one):
             yield from self._rise_clear()  # in one go: whatever comes next starts from above it all
-        return self._refined(h, fit, centre, height, len(touches) + len(supports))
+        return self._refined(h, fit, centre, height, touches, supports)
 
     def _rim_side(self, h: Hypothesis, at: np.ndarray, yaw: float) -> Iterator[_Step]:
         """Pad 10 landed on a top at `at` that the fingers' strip missed: landed again and
@@ -423,19 +423,29 @@ class FingerProbes:
         return reach + abs(offset) + 0.008 < half
 
     def _refined(
-        self, h: Hypothesis, fit: FootprintFit | None, centre: np.ndarray, height: float | None, n: int
+        self,
+        h: Hypothesis,
+        fit: FootprintFit | None,
+        centre: np.ndarray,
+        height: float | None,
+        touches: list[Touch],
+        supports: list[Support],
     ) -> Hypothesis:
+        n = len(touches) + len(supports)
         height = float(height) if height is not None else h.height
         if fit is not None and max(fit.size) > 2 * self.params.max_half_width + 0.02:
             fit = None  # beyond the size class: touches no one outline explains (one a blip)
         if fit is None:
-            # Too few touches for a shape. Two sides or more (the near side and the top, or the
-            # pads' sides) pin the centre down; one at most (a top felt and no side, or only the
-            # near one: pad 8 is 22 cm long across the line) leaves it a guess (seed 143: the
+            # Too few touches for a shape. Sides felt from two ways (the near side and a side
+            # across the line, or the pads' sides) pin the centre down; sides all along one
+            # line, or one at most (a top felt and no side, or only the near one: pad 8 is 22
+            # cm long across the line), leave it a guess across that line (seed 143: the
             # bottom's corner on a rim 10 cm off; 138: a top at the bottom's edge, 9 cm across
-            # the line), so it explains no contact (`Hypothesis.explains`) and the next
-            # clustering takes its contacts up again with whatever else was felt there.
-            unsure = n <= 1
+            # the line; three_objects seed 39 without a side probe: the near side and one
+            # finger's edge, both along the line, and the can 4.9 cm across it), so it explains
+            # no contact (`Hypothesis.explains`): the top is looked for along the line across
+            # (`_outline_along`), and the next clustering takes its contacts up again.
+            unsure = not _two_ways([t.direction for t in touches] + [s.normal for s in supports])
             return h.with_(
                 position=(float(centre[0]), float(centre[1])),
                 height=height,
@@ -541,3 +551,11 @@ class FingerProbes:
             self.bb.touches = [*self.bb.touches, touch]
         yield from self._line_to(np.array([*centre, z]), p.return_speed_m_s, "back", None, check=False)
         return touch
+
+
+def _two_ways(directions: list[tuple[float, float]]) -> bool:
+    """Whether sides were felt from two ways at least 30 deg apart (not all along one line)."""
+    if len(directions) < 2:
+        return False
+    a = np.asarray(directions[0], dtype=float)
+    return any(abs(a[0] * d[1] - a[1] * d[0]) > 0.5 for d in np.asarray(directions[1:], dtype=float))

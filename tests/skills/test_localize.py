@@ -18,6 +18,7 @@ from robots import model as rm
 from robots.kinematics import wrist_turn
 from robots.taxels import TaxelGrid, TaxelParams
 from skills.calibrate import CalibrateSkin
+from skills.hypothesis import Hypothesis
 from skills.localize import LocalizeHypotheses
 from skills.localize.behaviour import _known_world
 from skills.localize.fingers import FingerProbes
@@ -38,6 +39,7 @@ from skills.probe_guards import with_taxels
 from skills.workcell import Workcell
 from tasks.episode import Episode, workcell
 from tests.explore_setup import Put, as_a_sweep_leaves_it, run_until_done, scenario, started, with_tree
+from worlds.scenario import load_scenario
 from worlds.scene import PlacedObject
 
 BOX = "{name: box, shape: box, size: [0.07, 0.05, 0.16], yaw_deg: 30, mass: 0.3, friction: 0.9}"
@@ -453,3 +455,18 @@ def test_a_finger_held_back_beside_the_strip_and_nothing_past_it_still_finds_the
     box = "{name: box, shape: box, size: [0.062, 0.066, 0.166], yaw_deg: -18, mass: 0.21, friction: 0.9}"
     with _probing(tmp_path, box, across_m=0.07) as (episode, _, centre, _):
         _finds_it_unmoved(episode, centre, "box")
+
+
+def test_sides_felt_along_one_line_only_leave_the_centre_a_guess_across_it():
+    """Three_objects seed 39 without a side probe: the near side and one finger's edge, both
+    along the arm's line, were taken to pin down a can that stood 4.9 cm across it."""
+    scn = load_scenario("worlds/scenarios/three_objects.yaml")
+    localize = LocalizeHypotheses("Localize", workcell(scn))
+    guess = Hypothesis("h1", (0.60, 0.10), (0.08, 0.04), 0.0, confidence=0.11)
+    near = Support((1.0, 0.0), 0.55)
+    along = Touch((0.62, 0.105), (-1.0, 0.0), 0.15)
+    across = Touch((0.60, 0.07), (0.0, 1.0), 0.15)
+    one_line = localize._refined(guess, None, np.array([0.6, 0.1]), 0.2, [along], [near])
+    assert one_line.localized and not one_line.explains
+    two_ways = localize._refined(guess, None, np.array([0.6, 0.1]), 0.2, [along, across], [near])
+    assert two_ways.explains

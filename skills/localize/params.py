@@ -57,7 +57,9 @@ class LocalizeParams(BaseModel):
     # object, but an outline felt without that side may be off (three_objects seeds 7-56 at
     # 75e3f86: haptic 75.0 s per object against 81.1 s, 148/150 binned against 149/150; 153
     # grasp attempts against 149; seed 39's 7 cm can localized 4.9 cm off, and a blind grasp
-    # closed on nothing).
+    # closed on nothing). At 1012608, which leaves such a centre in doubt, blind needs no retry
+    # (149/150 in 149 attempts, 71.8 s), haptic still 148/150 in 153 (75.1 s): boxes slipped
+    # from its gentler grip in seeds 34, 40, 44 and 47, where they did not with the side probe.
     side_probes: int = Field(1, ge=0, le=2)
     # How a hypothesis is first met. "cane_tip": the cane tip's pads feel its near side along the
     # arm's line (and a side where the centre is in doubt across it), then the fingers straddle.

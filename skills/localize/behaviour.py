@@ -234,8 +234,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         # turning the base gently: only where the sweep left the centre in doubt across the line
         # (the fingers' first straddle must have the object between its pads); else the fingers
         # find the sides themselves. Pad 7's comes only if pad 9's found none.
-        doubtful = p.side_probes > 0 and _doubt_across(h, v) > p.side_probe_doubt_m
-        turns = (1.0, -1.0) if doubtful else ()
+        turns = (1.0, -1.0) if _doubt_across(h, v) > p.side_probe_doubt_m else ()
         sides = 0
         for turn in turns:
             if sides >= p.side_probes:

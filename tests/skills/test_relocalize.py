@@ -9,6 +9,7 @@ from py_trees.common import Status
 
 from skills.calibrate import CalibrateSkin
 from skills.grasp_plan import ObjectEstimate
+from skills.hypothesis import Hypothesis
 from skills.localize import LocalizeParams
 from skills.relocalize import GONE, relocalize_subtree
 from tasks.episode import workcell
@@ -37,8 +38,9 @@ def _relocalize(tmp_path, offset: np.ndarray, obj: str = CAN, yaw: float = 0.0, 
     try:
         thing = episode.judge.world.objects[0]
         centre = np.array(thing.initial_position[:2])
-        size = (0.07, 0.07) if obj == CAN else (0.06, 0.06)
-        stale = ObjectEstimate("h0", tuple(centre + offset), size, yaw, 0.2, round=obj == CAN)
+        stale = ObjectEstimate(
+            "h0", tuple(centre + offset), tuple(thing.footprint), yaw, 0.2, round=thing.shape == "cylinder"
+        )
         root = py_trees.composites.Sequence(
             "Retry",
             memory=True,
@@ -76,8 +78,6 @@ def test_a_target_no_longer_there_is_given_up(tmp_path):
 
 
 def test_a_can_probed_round_before_is_relocalized_in_one_closing_direction(tmp_path):
-    from skills.hypothesis import Hypothesis
-
     round_before = Hypothesis("h0", (0.7, 0.0), (0.07, 0.07), 0.0, localized=True, shape="cylinder")
     offset = np.array([0.02, 0.01])
     status, _, target, centre, _, touches = _relocalize(tmp_path, offset, first=[round_before])
@@ -89,8 +89,6 @@ def test_a_can_probed_round_before_is_relocalized_in_one_closing_direction(tmp_p
 def test_a_box_the_failed_grasp_turned_is_found_at_its_new_yaw(tmp_path):
     # three_objects seed 74: a box turned 14 deg by a failed grasp, relocalized at its old
     # yaw in one closing direction, slipped out of the next two grasps.
-    from skills.hypothesis import Hypothesis
-
     before = Hypothesis("h0", (0.7, 0.0), (0.06, 0.06), math.radians(6.0), localized=True, shape="box")
     status, _, target, centre, report, _ = _relocalize(
         tmp_path, np.array([0.01, -0.01]), BOX, math.radians(6.0), [before]
@@ -102,7 +100,6 @@ def test_a_box_the_failed_grasp_turned_is_found_at_its_new_yaw(tmp_path):
 
 
 def test_an_estimate_far_from_where_the_object_was_found_is_not_believed():
-    from skills.hypothesis import Hypothesis
     from skills.relocalize import PrepareRelocalize
 
     found = Hypothesis("h0", (0.7, 0.1), (0.07, 0.07), 0.0, localized=True)

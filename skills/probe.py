@@ -105,6 +105,13 @@ OUTLIER_M = 0.004  # a touch this far off the fitted outline is dropped (up to t
 # free along touches on two facing sides (the span check drops it), and scipy's default of 500
 # spent most of the fit's time on those.
 MAX_EVALUATIONS = 100
+# A touch the taxels place this near the pad's edge (or beyond: they clamp there) was the pad's
+# edge meeting the object, not its face: the face, tilted to the side it met, may cut into the
+# object beyond the edge, so the touch is a point of the outline but no support. Three_objects
+# seed 40 (no side probe): a square box met 26 deg off its faces left eight of nine touches on
+# the pads' edges, their faces' supports fitted no rectangle, and it was taken for a 7.4 cm
+# cylinder, then grasped by two corners and dropped.
+PAD_EDGE_M = 0.001
 
 
 def fit_footprint(
@@ -258,17 +265,26 @@ class _RectFit:
         return jac
 
 
+def _at_pad_edge(touch: Touch) -> bool:
+    return touch.across is not None and abs(touch.across) >= TaxelParams().width / 2 - PAD_EDGE_M
+
+
 def _fit(
     touches: list[Touch], center_guess: tuple[float, float], supports: Sequence[Support] = ()
 ) -> tuple[FootprintFit | None, FootprintFit | None]:
     """One circle-or-rectangle fit of all the touches and supports: the chosen shape and the other.
 
-    A finger pad's face is flat and square to its motion: where it stopped, the whole
-    outline lies beyond it (a support), which tells a box's corner from a circle's side.
+    A finger pad's face is flat and square to its motion: where it stopped on something
+    inside the pad, the whole outline lies beyond it (a support), which tells a box's corner
+    from a circle's side.
     """
     if len(touches) + len(supports) < 3 or len(touches) < 2:
         return None, None
-    faces = [Support(t.direction, float(np.dot(t.point, t.direction))) for t in touches if any(t.direction)]
+    faces = [
+        Support(t.direction, float(np.dot(t.point, t.direction)))
+        for t in touches
+        if any(t.direction) and not _at_pad_edge(t)
+    ]
     n_given = len(supports)
     supports = [*supports, *faces]
     pts = np.array([t.point for t in touches], dtype=float)

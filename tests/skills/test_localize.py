@@ -136,6 +136,41 @@ def test_fit_tells_a_circle_from_a_rectangle():
     assert math.degrees(abs(math.remainder(fit.yaw - yaw, math.pi / 2))) < 3.0
 
 
+def test_fit_takes_touches_at_the_pads_edges_for_points_of_a_box_not_its_faces():
+    # A 6 cm square box at (0.4566, 0.3753), yaw 0.1 deg, met by the fingers 26 deg off its faces
+    # (three_objects seed 40 without a side probe; the touches to the last digit): the pads'
+    # edges met its faces (the taxels felt all but one at the edge, +-12 mm), so their faces,
+    # tilted, cut into the box beyond the edge. Taken for supports, they fitted a 7.4 cm circle.
+    def touch(point, direction, across):
+        return Touch(point, direction, 0.135, across)
+
+    n1 = (0.9005551694356664, 0.4347417472508228)
+    n2 = (0.4347417472508226, -0.9005551694356664)
+    n3 = (0.9972745278660978, -0.07378018751298754)
+    n4 = (0.329379829594615, 0.9441975046865049)
+
+    def neg(n):
+        return (-n[0], -n[1])
+
+    touches = [
+        touch((0.4858230511833737, 0.3665469206318883), neg(n1), 0.012),
+        touch((0.42463156674990904, 0.3470339394877412), n1, -0.0010821851587494446),
+        touch((0.4861754318713071, 0.39121213185365444), neg(n1), 0.012),
+        touch((0.48000710842594513, 0.3467065107807303), neg(n2), -0.012),
+        touch((0.4246820833058763, 0.4073274631474315), n2, 0.012),
+        touch((0.48707584697363165, 0.36271373149750064), neg(n3), 0.012),
+        touch((0.42627706869468857, 0.3910762494157534), n3, -0.012),
+        touch((0.4339226359035852, 0.3447510954840191), n4, 0.012),
+        touch((0.48028386205603074, 0.406177680122644), neg(n4), -0.012),
+    ]
+    near = Support(n1, 0.5338322354920028)  # pad 8's touch of its near side
+    fit = fit_footprint(touches, (0.45640895212196236, 0.3757065907106577), [near])
+    assert fit is not None and fit.shape == "box"
+    assert math.dist(fit.center, (0.4566, 0.3753)) < 0.002
+    assert fit.size == pytest.approx((0.06, 0.06), abs=0.002)
+    assert math.degrees(abs(math.remainder(fit.yaw - math.radians(0.1), math.pi / 2))) < 2.0
+
+
 def test_fit_keeps_a_rectangle_within_the_touches_spread():
     # Touches of a 7.3 x 5.1 cm box at (0.649, -0.319) from three closing directions, and its near
     # side felt by pad 8 (explore seed 100, no side probes): most lie on two facing sides, which

@@ -91,15 +91,18 @@ def _pad_points(q: np.ndarray) -> np.ndarray:
     return np.array(points)
 
 
-def timed(path: np.ndarray, scale: float) -> JointTrajectory:
+def timed(path: np.ndarray, scale: float | np.ndarray) -> JointTrajectory:
     """A joint path timed at `scale` of the joints' top speeds, accelerating briskly.
 
     `time_path`'s speed_scale slows the acceleration and jerk with the speed, so a slow move
     spends most of its time ramping up and down; a guarded move stops with the robot's own
-    ramp whatever its profile, so only the cruising speed needs to be low.
+    ramp whatever its profile, so only the cruising speed needs to be low. `scale` may be
+    one per path segment, each segment's own.
     """
-    scale = float(min(max(scale, 1e-3), 1.0))
-    brisk = max(scale, RAMP_SCALE)
+    scale = np.clip(np.asarray(scale, dtype=float), 1e-3, 1.0)
+    brisk = np.maximum(scale, RAMP_SCALE)
+    if scale.ndim:  # per segment: rows of limits
+        scale, brisk = scale[:, None], brisk[:, None]
     return time_path(
         path,
         max_velocity=np.array(rm.MAX_VELOCITY) * scale,

@@ -51,7 +51,7 @@ from robots.robot import Guard, Robot, Trajectory
 from robots.snapshot import MotionState, Snapshot
 from skills.contact import Contact
 from skills.coverage import CoverageMap
-from skills.localize.steps import _decimate, _tool_speed_scale
+from skills.localize.steps import _decimate, _tool_speed_scales
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
 from skills.motion.obstacles import table_obstacle
@@ -793,7 +793,7 @@ class EndEffectorSweep(py_trees.behaviour.Behaviour):
         if step.straight:
             trajectory: Trajectory = ToolLine(path, self._base(), step.speed_m_s)
         else:
-            trajectory = timed(path, _tool_speed_scale(path, step.speed_m_s, self._base()))
+            trajectory = timed(path, _tool_speed_scales(path, step.speed_m_s, self._base()))
         guard = (
             push_guard(self.params, self._base(), robot.sense(), step.direction, self._footprint().lowest)
             if step.guarded

@@ -67,10 +67,10 @@ from skills.localize.steps import (
     _Grip,
     _Hold,
     _Move,
-    _pad_speed_scale,
+    _pad_speed_scales,
     _Result,
     _Step,
-    _tool_speed_scale,
+    _tool_speed_scales,
 )
 from skills.motion.cartesian import straight_line
 from skills.motion.collision import CollisionModel
@@ -355,7 +355,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
             self.feedback_message = f"{failure}: {result.reason}"
             return False
         guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
-        yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False)
+        yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False, paced=True)
         return self._arrived()
 
     def _arrived(self) -> bool:
@@ -518,10 +518,10 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         step = self._step
         path = np.vstack([robot.commanded_q, step.path[1:]]) if len(step.path) > 1 else step.path
         if step.tool:
-            scale = _tool_speed_scale(path, step.speed_m_s, self._base())
+            scale = _tool_speed_scales(path, step.speed_m_s, self._base())
         else:
-            scale = _pad_speed_scale(path, step.speed_m_s)
-        trajectory: JointTrajectory = timed(path, scale)
+            scale = _pad_speed_scales(path, step.speed_m_s)
+        trajectory: JointTrajectory = timed(path, scale if step.paced else float(scale.min()))
         calibration = self.bb.get("calibration") if self.bb.exists("calibration") else None
         start = robot.sense()
         guard = make_guard(step.guard, calibration, start) if step.guard else None

@@ -39,7 +39,11 @@ BLIP_RETRIES = 1  # a pad 10 reading that holding or pressing does not bear out:
 class _Move:
     """A motion step: a joint path to follow at a speed of its fastest point, and its guard.
 
-    `tool` True: the speed is the tool's (straight tool lines); False: the pads'.
+    `tool` True: the speed is the tool's (straight tool lines); False: the pads'. `paced`
+    True: each path segment at its own fastest pace within the speed (a planned move above
+    everything: its wrist turn swings the pads fastest and need not slow the rest); False:
+    the whole path at its fastest piece's (a guarded move meets what it touches no faster
+    than the settings were measured at).
     """
 
     what: str
@@ -49,6 +53,7 @@ class _Move:
     tool: bool = True
     taxel_n: float | None = None  # also stop when a finger pad feels this much (debounced)
     against: np.ndarray | None = None  # world direction of travel: stop when held back along it
+    paced: bool = False
 
 
 @dataclass
@@ -79,15 +84,17 @@ class _Result:
     speed: float
 
 
-def _tool_speed_scale(path: np.ndarray, speed_m_s: float, base: np.ndarray) -> float:
-    """The `timed` scale at which the tool and the flange cruise at no more than speed_m_s.
+def _tool_speed_scales(path: np.ndarray, speed_m_s: float, base: np.ndarray) -> np.ndarray:
+    """Per path segment, the `timed` scale at which the tool and the flange cruise at no more
+    than speed_m_s.
 
     Geometric: at scale 1 the limiting joint of each piece runs at its top speed, and the
-    tool moves in proportion; the fastest piece sets the scale.
+    tool moves in proportion; each segment's fastest half sets its scale.
     """
     vmax = np.array(rm.MAX_VELOCITY)
-    fastest = 1e-9
+    scales = []
     for a, b in itertools.pairwise(path):
+        fastest = 1e-9
         for s0, s1 in ((0.0, 0.5), (0.5, 1.0)):
             qa, qb = a + s0 * (b - a), a + s1 * (b - a)
             t = float(np.max(np.abs(qb - qa) / vmax))
@@ -96,7 +103,8 @@ def _tool_speed_scale(path: np.ndarray, speed_m_s: float, base: np.ndarray) -> f
             for offset in (rm.TOOL_OFFSET, 0.0):
                 d = np.linalg.norm(fk(qb, offset, base)[:3, 3] - fk(qa, offset, base)[:3, 3])
                 fastest = max(fastest, float(d) / t)
-    return float(min(1.0, max(1e-3, speed_m_s / fastest)))
+        scales.append(min(1.0, max(1e-3, speed_m_s / fastest)))
+    return np.array(scales) if scales else np.ones(1)
 
 
 def _decimate(path: np.ndarray, base: np.ndarray, tol_m: float = 0.002) -> np.ndarray:
@@ -125,7 +133,9 @@ def _decimate(path: np.ndarray, base: np.ndarray, tol_m: float = 0.002) -> np.nd
     return path[kept]
 
 
-def _pad_speed_scale(path: np.ndarray, speed_m_s: float) -> float:
-    """The time_path scale that keeps every pad below speed_m_s along a joint path."""
-    scales = [speed_scale(a, b, speed_m_s) for a, b in itertools.pairwise(path)]
-    return float(max(1e-3, min(scales))) if scales else 1.0
+def _pad_speed_scales(path: np.ndarray, speed_m_s: float) -> np.ndarray:
+    """Per path segment, the `timed` scale that keeps every pad below speed_m_s on it: each
+    segment at its own pace (a planned move's wrist turn swings the pads fastest, at a tenth
+    of the pace its base turn alone could go)."""
+    scales = [max(1e-3, speed_scale(a, b, speed_m_s)) for a, b in itertools.pairwise(path)]
+    return np.array(scales) if scales else np.ones(1)

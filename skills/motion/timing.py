@@ -23,6 +23,7 @@ should sample the trajectory (`JointTrajectory.sample_many`).
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from collections.abc import Sequence
 
@@ -111,10 +112,14 @@ class JointTrajectory(TimedPath):
         return f"JointTrajectory(waypoints={len(self._waypoints)}, duration={self.duration:.3f} s)"
 
 
-def _limits(name: str, values: Sequence[float]) -> np.ndarray:
+def _limits(name: str, values: Sequence[float] | np.ndarray, segments: int | None = None) -> np.ndarray:
+    """Limits as given: (6,), or with `segments`, also one row per segment, (segments, 6)."""
     arr = np.asarray(values, dtype=float)
-    if arr.shape != (DOF,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ValueError(f"{name} must be {DOF} positive finite values, got {values!r}")
+    shapes = [(DOF,)] if segments is None else [(DOF,), (segments, DOF)]
+    if arr.shape not in shapes or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        rows = "" if segments is None else f" or ({segments}, {DOF}) of them"
+        what = f"{DOF} positive finite values{rows}"
+        raise ValueError(f"{name} must be {what}, got {values!r}")
     return arr
 
 
@@ -140,7 +145,7 @@ def _reachable_speed(v0: np.ndarray, distance: np.ndarray, acc: np.ndarray, jerk
 
 
 def _via_velocities(points: np.ndarray, vmax: np.ndarray, amax: np.ndarray, jmax: np.ndarray) -> np.ndarray:
-    """Via velocities (n, 6), zero at both ends.
+    """Via velocities (n, 6), zero at both ends; the limits are per segment, (n - 1, 6).
 
     Direction: per joint the smaller of the two neighbouring velocity-limited slopes,
     zero where the joint reverses. Magnitude: that vector scaled down at each via so
@@ -153,7 +158,7 @@ def _via_velocities(points: np.ndarray, vmax: np.ndarray, amax: np.ndarray, jmax
     slopes = deltas / np.maximum(seg_time, 1e-12)
     before, after = slopes[:-1], slopes[1:]
     same_sign = np.sign(before) * np.sign(after) > 0
-    speed = np.minimum(np.minimum(np.abs(before), np.abs(after)), vmax)
+    speed = np.minimum(np.minimum(np.abs(before), np.abs(after)), np.minimum(vmax[:-1], vmax[1:]))
     direction = np.zeros_like(points)
     direction[1:-1] = np.where(same_sign, speed, 0.0)
     dist = np.abs(deltas)
@@ -163,7 +168,8 @@ def _via_velocities(points: np.ndarray, vmax: np.ndarray, amax: np.ndarray, jmax
     def limit(i: int, neighbour: int, segment: int) -> None:
         if not moving[i].any():
             return
-        reach = _reachable_speed(scale[neighbour] * direction[neighbour], dist[segment], amax, jmax)
+        v0 = scale[neighbour] * direction[neighbour]
+        reach = _reachable_speed(v0, dist[segment], amax[segment], jmax[segment])
         scale[i] = min(scale[i], float(np.min(reach[moving[i]] / direction[i][moving[i]])))
 
     for _ in range(2):  # a second sweep settles what the backward pass changed
@@ -187,31 +193,43 @@ def _overshoots(traj: Trajectory, a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _drop_redundant(points: np.ndarray) -> np.ndarray:
-    """Drop repeated waypoints and those on the straight segment between their neighbours.
+    """The indices of the waypoints to keep: not repeated, nor on the straight segment between
+    their neighbours.
 
     Both change nothing geometrically, and every via costs time (the acceleration is
     zero there), so an interpolated straight path is timed as one straight move.
     """
-    keep = np.concatenate(([True], np.any(np.abs(np.diff(points, axis=0)) > _SAME_TOL, axis=1)))
-    points = points[keep]
-    kept = [points[0]]
-    for k in range(1, len(points) - 1):
-        chord = points[k + 1] - kept[-1]
-        offset = points[k] - kept[-1]
+    moved = np.flatnonzero(np.any(np.abs(np.diff(points, axis=0)) > _SAME_TOL, axis=1)) + 1
+    index = np.concatenate(([0], moved))
+    if len(index) == 1:
+        return index
+    kept = [0]
+    for k in range(1, len(index) - 1):
+        chord = points[index[k + 1]] - points[index[kept[-1]]]
+        offset = points[index[k]] - points[index[kept[-1]]]
         length2 = float(chord @ chord)
         t = float(offset @ chord) / length2 if length2 > 0.0 else -1.0
         if not (0.0 < t < 1.0 and np.max(np.abs(offset - t * chord)) < _SAME_TOL):
-            kept.append(points[k])
-    kept.append(points[-1])
-    return np.array(kept) if len(points) > 1 else points
+            kept.append(k)
+    kept.append(len(index) - 1)
+    return index[kept]
+
+
+def _per_kept_segment(limits: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """A kept segment spans the given ones between its waypoints: the least of their limits."""
+    if limits.ndim == 1:
+        return np.tile(limits, (max(len(kept) - 1, 1), 1))
+    if len(kept) == 1:
+        return limits[:1]
+    return np.array([limits[a:b].min(axis=0) for a, b in itertools.pairwise(kept)])
 
 
 def time_path(
     waypoints: np.ndarray | Sequence[Sequence[float]],
     speed_scale: float = 1.0,
-    max_velocity: Sequence[float] = MAX_VELOCITY,
-    max_acceleration: Sequence[float] = MAX_ACCELERATION,
-    max_jerk: Sequence[float] = MAX_JERK,
+    max_velocity: Sequence[float] | np.ndarray = MAX_VELOCITY,
+    max_acceleration: Sequence[float] | np.ndarray = MAX_ACCELERATION,
+    max_jerk: Sequence[float] | np.ndarray = MAX_JERK,
 ) -> JointTrajectory:
     """Time a joint path rest to rest, through every waypoint, within the limits.
 
@@ -222,9 +240,12 @@ def time_path(
         speed_scale: in (0, 1]; scales the velocity, acceleration and jerk limits alike,
             so a slow move keeps the full-speed ramp times (v/a, a/j) and its stopping
             distance shrinks in proportion to the scale.
-        max_velocity: rad/s per joint (the UR10e datasheet by default).
-        max_acceleration: rad/s^2 per joint.
-        max_jerk: rad/s^3 per joint.
+        max_velocity: rad/s per joint (the UR10e datasheet by default), or a row per path
+            segment, (n - 1, 6): each segment within its own (a path whose pieces differ in
+            what limits them, such as a wrist turn that swings the tool, need not cross all
+            of them at its slowest piece's pace). A via velocity stays within both segments'.
+        max_acceleration: rad/s^2 per joint, or a row per segment.
+        max_jerk: rad/s^3 per joint, or a row per segment.
 
     Returns:
         The trajectory; two waypoints give the time-optimal synchronized Ruckig move.
@@ -234,23 +255,30 @@ def time_path(
     """
     if not 0.0 < float(speed_scale) <= 1.0:
         raise ValueError(f"speed_scale must be in (0, 1], got {speed_scale!r}")
-    vmax = _limits("max_velocity", max_velocity) * speed_scale
-    amax = _limits("max_acceleration", max_acceleration) * speed_scale
-    jmax = _limits("max_jerk", max_jerk) * speed_scale
     points = np.array(waypoints, dtype=float)
     if points.ndim != 2 or points.shape[1] != DOF or len(points) < 1 or not np.all(np.isfinite(points)):
         raise ValueError(f"waypoints must be a finite (n, {DOF}) array with n >= 1, got shape {points.shape}")
-    if len(points) > 2:
-        points = _drop_redundant(points)
+    segments = max(len(points) - 1, 1)
+    limits = [
+        _limits(name, values, segments) * speed_scale
+        for name, values in (
+            ("max_velocity", max_velocity),
+            ("max_acceleration", max_acceleration),
+            ("max_jerk", max_jerk),
+        )
+    ]
+    kept = _drop_redundant(points) if len(points) > 2 else np.arange(len(points))
+    points = points[kept]
+    vmax, amax, jmax = (_per_kept_segment(limit, kept) for limit in limits)
     if len(points) == 1:
         points = np.vstack([points, points])
 
     inp = InputParameter(DOF)
-    inp.max_velocity = vmax.tolist()
-    inp.max_acceleration = amax.tolist()
-    inp.max_jerk = jmax.tolist()
 
     def calculate(k: int, v0: np.ndarray, v1: np.ndarray) -> Trajectory:
+        inp.max_velocity = vmax[k].tolist()
+        inp.max_acceleration = amax[k].tolist()
+        inp.max_jerk = jmax[k].tolist()
         inp.current_position = points[k].tolist()
         inp.current_velocity = v0.tolist()
         inp.target_position = points[k + 1].tolist()
@@ -288,7 +316,8 @@ def time_path(
                 segments[k] = calculate(k, velocities[k], velocities[k + 1])
     total = sum(traj.duration for traj in segments)
     stop_everywhere = sum(
-        time_optimal_duration(points[k], points[k + 1], 1.0, vmax, amax, jmax) for k in range(len(segments))
+        time_optimal_duration(points[k], points[k + 1], 1.0, vmax[k], amax[k], jmax[k])
+        for k in range(len(segments))
     )
     if total > stop_everywhere:  # rare: never be slower than stopping at every waypoint
         zero = np.zeros(DOF)

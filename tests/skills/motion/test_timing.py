@@ -70,6 +70,41 @@ def test_no_overshoot_each_joint_stays_between_its_waypoints() -> None:
         assert np.all((pos >= lo) & (pos <= hi))
 
 
+def test_each_segment_keeps_within_its_own_limits() -> None:
+    rng = np.random.default_rng(7)
+    for path in _random_paths(4, 40):
+        n = len(path) - 1
+        rows = rng.choice([0.1, 0.4, 1.0], size=n)[:, None]
+        traj = time_path(path, max_velocity=VMAX * rows, max_acceleration=np.array(MAX_ACCELERATION) * rows)
+        times, _, vel = _dense(traj, 3000)
+        # Each kept segment spans given ones (waypoints on a straight line are dropped): the
+        # least of their limits holds all along it.
+        kept = [int(np.flatnonzero(np.all(np.isclose(path, w, atol=0.0), axis=1))[0]) for w in traj.waypoints]
+        ends = np.asarray(traj.waypoint_times)
+        seg = np.clip(np.searchsorted(ends, times, side="right") - 1, 0, len(kept) - 2)
+        least = np.array([rows[a:b].min() for a, b in itertools.pairwise(kept)])
+        assert np.all(np.abs(vel) <= VMAX * least[seg][:, None] + EPS)
+        q1, v1 = traj.sample(traj.duration)
+        assert np.allclose(q1, path[-1], atol=1e-9) and np.allclose(v1, 0.0, atol=1e-9)
+        # Never slower than the whole path at its slowest segment's pace, never faster than at
+        # the fastest's.
+        slowest = time_path(
+            path, max_velocity=VMAX * rows.min(), max_acceleration=np.array(MAX_ACCELERATION) * rows.min()
+        )
+        fastest = time_path(
+            path, max_velocity=VMAX * rows.max(), max_acceleration=np.array(MAX_ACCELERATION) * rows.max()
+        )
+        assert fastest.duration - 1e-9 <= traj.duration <= slowest.duration + 1e-9
+
+
+def test_the_same_limits_on_every_segment_time_a_path_as_one_row_does() -> None:
+    for path in _random_paths(5, 20):
+        rows = np.tile(VMAX * 0.5, (len(path) - 1, 1))
+        assert (
+            time_path(path, max_velocity=rows).duration == time_path(path, max_velocity=VMAX * 0.5).duration
+        )
+
+
 def test_straight_move_duration_is_the_analytic_time_optimum() -> None:
     rng = np.random.default_rng(4)
     for _ in range(50):
@@ -125,6 +160,7 @@ def test_degenerate_paths() -> None:
         {"max_velocity": (1.0, -1.0, 1.0, 1.0, 1.0, 1.0)},
         {"max_acceleration": (1.0,) * 5},
         {"max_jerk": (float("nan"),) * 6},
+        {"max_velocity": np.ones((3, 6))},  # a row per segment: the path has one
         {"speed_scale": 0.0},
         {"speed_scale": 1.5},
     ],

@@ -63,6 +63,7 @@ class Touch:
     direction: tuple[float, float]  # unit: the finger moved this way when it met the object
     height: float  # z of the touch (m)
     across: float | None = None  # where across the finger pad the taxels felt it (m), if they could tell
+    pad_x: tuple[float, float] | None = None  # unit: the pad's across axis (the tool's x), in the world
 
 
 @dataclass(frozen=True)
@@ -162,21 +163,44 @@ def _outline_distance(fit: FootprintFit, pts: np.ndarray) -> np.ndarray:
     )
 
 
-def circle_residuals(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """A circle (cx, cy, r): the points' distances off it, then how far each support misses it."""
+_NO_EDGES = (np.zeros((0, 2)), np.zeros((0, 2)))
+
+
+def circle_residuals(
+    x: np.ndarray,
+    pts: np.ndarray,
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    edges: tuple[np.ndarray, np.ndarray] = _NO_EDGES,
+) -> np.ndarray:
+    """A circle (cx, cy, r): the points' distances off it, then how far each support misses it,
+    then how far its centre stands inside each pad edge that met it (`edges`: the touches at a
+    pad's edge and the unit direction out of the pad there): a circle whose centre lies across
+    the pad within its width meets the pad's face, not its edge."""
     on = np.hypot(pts[:, 0] - x[0], pts[:, 1] - x[1]) - x[2]
     side = normals @ x[:2] - abs(x[2]) - offsets
-    return np.concatenate([on, side])
+    at, out = edges
+    inside = np.maximum(np.einsum("ij,ij->i", at - x[:2], out) - PAD_EDGE_M, 0.0)
+    return np.concatenate([on, side, inside])
 
 
-def circle_jacobian(x: np.ndarray, pts: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+def circle_jacobian(
+    x: np.ndarray,
+    pts: np.ndarray,
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    edges: tuple[np.ndarray, np.ndarray] = _NO_EDGES,
+) -> np.ndarray:
     """d circle_residuals / dx, in closed form (numerical differences cost six times the work)."""
-    n = len(pts)
+    n, m = len(pts), len(normals)
     d = pts - x[:2]
     dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
-    jac = np.empty((n + len(normals), 3))
+    at, out = edges
+    jac = np.zeros((n + m + len(at), 3))
     jac[:n, 0], jac[:n, 1], jac[:n, 2] = -d[:, 0] / dist, -d[:, 1] / dist, -1.0
-    jac[n:, :2], jac[n:, 2] = normals, -np.sign(x[2]) if x[2] else -1.0
+    jac[n : n + m, :2], jac[n : n + m, 2] = normals, -np.sign(x[2]) if x[2] else -1.0
+    active = np.einsum("ij,ij->i", at - x[:2], out) > PAD_EDGE_M
+    jac[n + m :, :2] = np.where(active[:, None], -out, 0.0)
     return jac
 
 
@@ -269,6 +293,17 @@ def _at_pad_edge(touch: Touch) -> bool:
     return touch.across is not None and abs(touch.across) >= TaxelParams().width / 2 - PAD_EDGE_M
 
 
+def _pad_edges(touches: Sequence[Touch]) -> tuple[np.ndarray, np.ndarray]:
+    """The touches at a pad's edge whose pad axis is known, and the direction out of the pad
+    there: (k, 2) points and (k, 2) unit directions."""
+    edge = [t for t in touches if _at_pad_edge(t) and t.pad_x is not None]
+    if not edge:
+        return _NO_EDGES
+    at = np.array([t.point for t in edge], dtype=float)
+    out = np.array([np.sign(t.across) * np.asarray(t.pad_x) for t in edge], dtype=float)
+    return at, out
+
+
 def _fit(
     touches: list[Touch], center_guess: tuple[float, float], supports: Sequence[Support] = ()
 ) -> tuple[FootprintFit | None, FootprintFit | None]:
@@ -292,7 +327,7 @@ def _fit(
     offsets = np.array([s.offset for s in supports], dtype=float)
     guess = np.asarray(center_guess, dtype=float)
 
-    data = (pts, normals, offsets)
+    data = (pts, normals, offsets, _pad_edges(touches))
     r0 = float(np.mean(np.linalg.norm(pts - guess, axis=1)))
     circ = least_squares(
         circle_residuals,
@@ -345,7 +380,8 @@ def _fit(
     keep = np.ones(len(pts) + len(normals), dtype=bool)
     keep[len(pts) : len(pts) + n_given] = False
     fingers_b = _rms(rect.residuals(xb)[keep])
-    fingers_c = _rms(res_c[keep])
+    # The circle's own: its centre inside the pad edges that met it counts against it too.
+    fingers_c = _rms(np.concatenate([res_c[: len(keep)][keep], res_c[len(keep) :]]))
     if fingers_b < BOX_RATIO * fingers_c and fingers_c > ROUND_RMS_M and len(touches) >= 4:
         return box, cylinder
     return cylinder, box

@@ -545,8 +545,13 @@ class FingerProbes:
             across = taxel_offset(snap.taxels[finger])
             if across is not None:
                 face += across * tcp[:3, 0]
+            x_tool = tcp[:2, 0] / max(float(np.linalg.norm(tcp[:2, 0])), 1e-9)
             touch = Touch(
-                (float(face[0]), float(face[1])), (float(u[0]), float(u[1])), float(face[2]), across
+                (float(face[0]), float(face[1])),
+                (float(u[0]), float(u[1])),
+                float(face[2]),
+                across,
+                (float(x_tool[0]), float(x_tool[1])),
             )
             self.bb.touches = [*self.bb.touches, touch]
         yield from self._line_to(np.array([*centre, z]), p.return_speed_m_s, "back", None, check=False)

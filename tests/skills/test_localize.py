@@ -171,6 +171,51 @@ def test_fit_takes_touches_at_the_pads_edges_for_points_of_a_box_not_its_faces()
     assert math.degrees(abs(math.remainder(fit.yaw - math.radians(0.1), math.pi / 2))) < 2.0
 
 
+def test_a_circle_centred_within_the_pads_that_met_it_at_their_edges_is_no_explanation():
+    # A 6 cm square box at (0.7493, 0.3127), yaw -2.4 deg, met 15 deg off its faces by fingers
+    # centred on it (three_objects seed 45 without a side probe; the touches to the last
+    # digit): every touch at a pad's edge, all 3.5-3.8 cm from the centre, as a circle's would
+    # be. A circle centred within those pads' strips would have met their faces; taken for a
+    # 7.4 cm cylinder, the box was grasped by its corners and dropped.
+    touches = [
+        Touch(p, d, 0.135, across, x)
+        for p, d, across, x in [
+            ((0.7211227117642927, 0.2924702474661187), (0.96564, 0.25989), -0.012, (-0.25989, 0.96564)),
+            ((0.78149917548931, 0.33344901744720506), (-0.96564, -0.25989), 0.012, (-0.25988, 0.96564)),
+            ((0.7721720584190374, 0.2825147559455881), (-0.25989, 0.96564), -0.012, (-0.96575, -0.25948)),
+            ((0.7307866585176079, 0.34344690727670774), (0.25989, -0.96564), 0.012, (-0.96564, -0.25989)),
+            ((0.7818032375943533, 0.29280358887685104), (-0.96621, 0.25774), 0.012, (-0.25775, -0.96621)),
+            ((0.7199820558919151, 0.33404280519406226), (0.96621, -0.25774), -0.012, (-0.25774, -0.96622)),
+        ]
+    ]
+    near = Support((0.9656370590523259, 0.2598943442723888), 0.7696950342024106)
+    fit = fit_footprint(touches, (0.7507997903220773, 0.313075102344351), [near])
+    assert fit is not None and fit.shape == "box", fit
+    assert math.dist(fit.center, (0.7493, 0.3127)) < 0.003
+    assert fit.size == pytest.approx((0.06, 0.06), abs=0.003)
+    assert math.degrees(abs(math.remainder(fit.yaw - math.radians(-2.4), math.pi / 2))) < 5.0
+
+
+def test_a_circle_met_by_pad_edges_beyond_which_its_centre_lies_stays_a_circle():
+    # A 7 cm can met from six ways, every other one by a pad whose strip passed 4 mm beside its
+    # centre: those pads' edges met it, and the circle through every touch is the answer.
+    centre, r, h = np.array([0.7, 0.1]), 0.035, 0.012
+    touches = []
+    for k, a in enumerate(np.linspace(0.0, 2 * math.pi, 6, endpoint=False)):
+        d = np.array([math.cos(a), math.sin(a)])  # the way the finger moves
+        x = np.array([-d[1], d[0]])  # across its pad
+        e = h + 0.004 if k % 2 else 0.003  # the can's centre across the pad, from its middle
+        if e > h:  # the pad's edge meets the can
+            point, across = centre + (h - e) * x - math.sqrt(r * r - (e - h) ** 2) * d, h
+        else:  # its face does, in front of the centre
+            point, across = centre - r * d, e
+        touches.append(Touch(tuple(point), tuple(d), 0.1, across, tuple(x)))
+    fit = fit_footprint(touches, (0.705, 0.095))
+    assert fit is not None and fit.shape == "cylinder", fit
+    assert fit.size[0] == pytest.approx(2 * r, abs=0.001) and math.dist(fit.center, centre) < 0.001
+    assert fit.rms < 1e-4
+
+
 def test_fit_keeps_a_rectangle_within_the_touches_spread():
     # Touches of a 7.3 x 5.1 cm box at (0.649, -0.319) from three closing directions, and its near
     # side felt by pad 8 (explore seed 100, no side probes): most lie on two facing sides, which
@@ -394,12 +439,15 @@ def test_the_fits_closed_form_jacobians_match_numerical_differences(seed: int) -
     offsets = rng.normal(0.0, 0.03, 3)
     circle = np.array([*rng.normal(0.0, 0.01, 2), rng.uniform(0.02, 0.05)])
     rect = np.array([*rng.normal(0.0, 0.01, 2), *rng.uniform(0.02, 0.05, 2), rng.uniform(-3.0, 3.0)])
-    for residuals, jacobian, x in (
-        (circle_residuals, circle_jacobian, circle),
-        (rect_residuals, rect_jacobian, rect),
+    # Pad edges that met it, some with the circle's centre inside them (a residual), some not.
+    outs = rng.normal(size=(4, 2))
+    edges = (rng.normal(0.0, 0.04, (4, 2)), outs / np.linalg.norm(outs, axis=1)[:, None])
+    for residuals, jacobian, x, more in (
+        (circle_residuals, circle_jacobian, circle, (edges,)),
+        (rect_residuals, rect_jacobian, rect, ()),
     ):
-        numerical = approx_fprime(x, residuals, 1e-9, pts, normals, offsets)
-        np.testing.assert_allclose(jacobian(x, pts, normals, offsets), numerical, atol=1e-4)
+        numerical = approx_fprime(x, residuals, 1e-9, pts, normals, offsets, *more)
+        np.testing.assert_allclose(jacobian(x, pts, normals, offsets, *more), numerical, atol=1e-4)
 
 
 def test_the_taxel_guard_feels_a_light_held_touch_and_not_the_noise() -> None:

@@ -125,13 +125,15 @@ class FingerProbes:
                     yield from self._turn_to(
                         down_pose((centre[0], centre[1], top + 0.02 + TIP_BELOW_TCP), yaw)
                     )
-            shifts = [0.0, 0.02, -0.04] if k == 0 else [0.0]
+            # Where the straddles go next, from the centre: across the strip, or towards a finger.
+            shifts = [np.zeros(2), 0.02 * x_dir, -0.04 * x_dir] if k == 0 else [np.zeros(2)]
+            followed = False  # a finger came down onto a top and the straddles moved towards it
             for n_try, shift in enumerate(shifts):
                 if self._over_budget():
                     break
-                if shift:
+                if np.any(shift):
                     yield from self._rise(top + 0.02 + TIP_BELOW_TCP)
-                    centre = centre + shift * x_dir
+                    centre = centre + shift
                     # Across the strip the fingers' edges lead, where no taxel is: stopped when
                     # the wrist feels them held back (seed 115: a finger left resting on a box's
                     # top edge pushed it over at 160 N under the default 15 N guard).
@@ -163,6 +165,15 @@ class FingerProbes:
                     # wanders by 2-3 cm from landing to landing).
                     midway = centre + 0.5 * (self._finger_on_top - centre)
                     return (yield from self._fingers(h, midway, supports, top, yaw0, follow_finger=False))
+                if k == 0 and self._finger_on_top is not None and not followed and n_try + 1 < len(shifts):
+                    # The same where the straddles stand where the top was landed on (they may not
+                    # start again): the next goes half way to that finger instead of across the
+                    # strip, once (a can 11 cm across the line from its guess: the bottom met its
+                    # rim, three straddles across the strip each put a finger on its top, and the
+                    # can was left unknown).
+                    followed = True
+                    shifts[n_try + 1] = 0.5 * (self._finger_on_top - centre)
+                    continue
                 held = self._held_ahead if follow_finger and k == 0 and not found else None
                 if held is not None and not self._duplicate(held, 0.01):
                     # Neither finger's taxels felt a side, but a finger's outer face, where no
@@ -196,7 +207,7 @@ class FingerProbes:
                         centre = centre + across * x_dir
                         break
                     centre = centre + math.copysign(0.012, across) * x_dir  # off to one side: go there
-                    shifts[n_try + 1 : n_try + 2] = [math.copysign(0.01, across)]
+                    shifts[n_try + 1 : n_try + 2] = [math.copysign(0.01, across) * x_dir]
                 elif found:
                     break
         fit = fit_footprint(touches, tuple(centre), supports)

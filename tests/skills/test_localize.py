@@ -340,7 +340,10 @@ class _StraddlesFrom(LocalizeHypotheses):
         self._at, self._top_at = np.array(centre), top
 
     def _localize(self, h):
-        return (yield from self._fingers(h, self._at, [], self._top_at, math.atan2(h.axis[1], h.axis[0])))
+        yaw0 = math.atan2(h.axis[1], h.axis[0])
+        return (yield from self._fingers(h, self._at, [], self._top_at, yaw0, follow_finger=self.follow))
+
+    follow = True  # False: as where the gripper's bottom landed on the top (they may not start again)
 
 
 def test_a_finger_held_back_by_its_outer_face_leads_the_straddles_past_it(tmp_path):
@@ -366,6 +369,30 @@ def test_a_finger_held_back_by_its_outer_face_leads_the_straddles_past_it(tmp_pa
         )
         with_tree(episode, root)
         _finds_it_unmoved(episode, centre, "box")
+    finally:
+        episode.client.disconnect()
+
+
+def test_straddles_where_a_top_was_landed_on_go_towards_a_finger_that_came_down_onto_it(tmp_path):
+    """Where the gripper's bottom landed on a top, the straddles stand there and may not start
+    again: a finger coming down onto the top (the bottom met the rim, the centre lies towards
+    that finger) sent the next straddles across the strip, each onto the top again, and the can
+    was left unknown (a can 11 cm across the line from its guess, seed 18 without a side probe).
+    The next straddle goes half way to that finger."""
+    scn = scenario(tmp_path, [CAN], region=(0.69, 0.71, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    try:
+        can = episode.judge.world.objects[0]
+        centre, h = as_a_sweep_leaves_it(can)
+        start = centre + 0.065 * np.array(h.axis)  # along the closing axis: a fingertip over the top
+        wc = workcell(scn)
+        localize = _StraddlesFrom(wc, tuple(start), wc.table_height + can.height)
+        localize.follow = False
+        root = py_trees.composites.Sequence(
+            "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]
+        )
+        with_tree(episode, root)
+        _finds_it_unmoved(episode, centre, "cylinder")
     finally:
         episode.client.disconnect()
 

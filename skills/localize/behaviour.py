@@ -230,7 +230,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         supports = [Support((float(u[0]), float(u[1])), s_in)]
         v = np.array([-u[1], u[0]])
         guess = (s_in + self._mid_half()) * u + float(np.dot(h.position, v)) * v
-        # Its sides across the line (`side_probes`, one by default), with wrist pad 9 (else 7)
+        # Its sides across the line (`side_probes`, none by default), with wrist pad 9 (else 7)
         # turning the base gently: only where the sweep left the centre in doubt across the line
         # (the fingers' first straddle must have the object between its pads); else the fingers
         # find the sides themselves. Pad 7's comes only if pad 9's found none.

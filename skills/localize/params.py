@@ -49,18 +49,16 @@ class LocalizeParams(BaseModel):
     min_top_m: float = Field(0.1, gt=0.0)  # the shortest object expected (the size class)
     duplicate_m: float = Field(0.02, ge=0.0)  # a hypothesis centred this near a localized outline is it
     side_probe_doubt_m: float = Field(0.012, ge=0.0)  # pads feel the sides when the centre is less sure
-    # How many of those sides. One puts the middle across the line within the size class's
-    # spread of half widths (2 cm) of the truth, enough for the fingers' first straddle to have
-    # it between them; two, to the width felt, take longer (three_objects: 122.5 s of
-    # localization per episode with two, 113.4 s with one, at e2f22ba). None is quicker, and
-    # less sure: the straddles' slides across the line and the landings along it find the
-    # object, but an outline felt without that side may be off (three_objects seeds 7-56 at
-    # 75e3f86: haptic 75.0 s per object against 81.1 s, 148/150 binned against 149/150; 153
-    # grasp attempts against 149; seed 39's 7 cm can localized 4.9 cm off, and a blind grasp
-    # closed on nothing). At 1012608, which leaves such a centre in doubt, blind needs no retry
-    # (149/150 in 149 attempts, 71.8 s), haptic still 148/150 in 153 (75.1 s): boxes slipped
-    # from its gentler grip in seeds 34, 40, 44 and 47, where they did not with the side probe.
-    side_probes: int = Field(1, ge=0, le=2)
+    # How many of those sides (none by default). The straddles' slides across the line and the
+    # landings along it find the object without one; one puts the middle across the line within
+    # the size class's spread of half widths (2 cm) of the truth before the fingers come down,
+    # two to the width felt, each at a cane-tip landing's cost. Three_objects seeds 7-56 at
+    # 30e62bc, on session 21's machine: with none, haptic 149/150 binned in 149 grasp attempts,
+    # 75.3 s per object (blind 149/150, 70.3 s); with one, at ee9c6c7, 149/150 in 149, 81.4 s.
+    # None used to lose boxes from the haptic grip: a square box met by the pads' edges was
+    # taken for a cylinder and grasped by its corners (seeds 34, 40, 44, 45 and 47; ee9c6c7
+    # and 63c959e read those touches as the box's points).
+    side_probes: int = Field(0, ge=0, le=2)
     # How a hypothesis is first met. "cane_tip": the cane tip's pads feel its near side along the
     # arm's line (and a side where the centre is in doubt across it), then the fingers straddle.
     # "from_above": the gripper's soft bottom lands on its top, along the line the sweep left in

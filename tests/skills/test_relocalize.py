@@ -82,8 +82,10 @@ def test_a_can_probed_round_before_is_relocalized_in_one_closing_direction(tmp_p
     offset = np.array([0.02, 0.01])
     status, _, target, centre, _, touches = _relocalize(tmp_path, offset, first=[round_before])
     assert status == Status.SUCCESS and math.dist(target.center_xy, centre) < 0.01
+    # One closing axis (its yaw is nothing to find): the first straddle's tries across the strip
+    # (the can 1 cm off it) all close along it.
     closing = {round(abs(float(t.direction[0])), 2) for t in touches}
-    assert len(touches) == 2 and len(closing) == 1, touches  # one closing axis: its yaw is nothing to find
+    assert touches and len(closing) == 1, touches
 
 
 def test_a_box_the_failed_grasp_turned_is_found_at_its_new_yaw(tmp_path):

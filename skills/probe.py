@@ -5,7 +5,9 @@ along the closing axis, the finger behind the motion meets the object's near sid
 with its taxel pad. A touch is a point on the object's outline: the finger's pad
 face at the stop, moved across the pad to where the taxels felt it (the pad is
 2.4 cm wide, so the touch is at the object's extreme within that strip, not
-necessarily on the line through the centre).
+necessarily on the line through the centre). Felt at the pad's edge, the touch was the
+edge meeting a side that slants away from the face (a box met obliquely, or a circle
+whose centre lies beyond the strip): a point of the outline, but not the face's support.
 
 A footprint is fitted to the outline points: a circle (centre, radius) or a
 rectangle (centre, half sides, yaw), whichever explains them better; a rectangle

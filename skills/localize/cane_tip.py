@@ -70,6 +70,17 @@ class CaneTipProbes:
                     "back off", np.array([self._robot_q(), retreat]), p.pad_speed_m_s * 2, None, tool=False
                 )
                 return u, s_in, pan
+            if result.touched:
+                # Another pad stopped it (a side pad, 7 or 9): something beside the line, pressed
+                # by that pad, which a rise straight up drags along (explore seed 159: pad 7 at
+                # +3.8 Pa, and the rise pushed a box 1.3 cm; pad 9 later, 0.7 cm more). Back along
+                # the way just come first, off it.
+                shape = self._tip_at(self._robot_q())
+                if shape is not None:
+                    back = ArmShape("tip", max(0.3, shape.a - 0.03), p.tip_wrist_z).pose(pan)
+                    yield _Move(
+                        "back off", np.array([self._robot_q(), back]), p.pad_speed_m_s * 2, None, tool=False
+                    )
             yield from self._tip_rise(pan)
         return None
 

@@ -323,6 +323,32 @@ def test_where_the_open_gripper_came_down_onto_nothing_the_fingers_straddle_no_m
         assert centres and max(math.dist(c, centre) for c in centres) < 0.07, centres
 
 
+def test_a_side_pad_that_stops_the_cane_tip_backs_off_before_the_rise(tmp_path):
+    """Explore seed 159: a box beside the cane tip's line stopped its extension with pad 7, and
+    the rise straight up, the pad still pressed on it, pushed it 1.3 cm (and after pad 9, 0.7
+    cm more: 2.1 cm in all, and the episode failed). Backed off along the way just come first,
+    the pad leaves it where it stood."""
+    steps = []
+    with _probing(tmp_path, BOX, across_m=-0.2) as (episode, _, _, localize):
+        advance = localize._advance
+
+        def recorded():
+            moving = advance()
+            step = localize._step
+            if step is not None:
+                steps.append((getattr(step, "what", ""), localize._result))
+            return moving
+
+        localize._advance = recorded
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        report = episode.judge.evaluate()["objects"][0]
+    stopped = [k for k, (what, _) in enumerate(steps[:-1]) if what == "extend"]
+    by_side = [k for k in stopped if (r := steps[k + 1][1]) is not None and r.reason.startswith("pad 9 ")]
+    assert by_side, [w for w, _ in steps]  # pad 9 stopped an extension, beside the line
+    assert all(steps[k + 1][0] == "back off" for k in by_side), [w for w, _ in steps]
+    assert not report["toppled"] and report["max_moved_m"] < 0.003, report
+
+
 def test_a_fingers_side_edge_passing_a_box_corner_stops_before_tipping_it(tmp_path):
     """A box 9 cm across the line from its guess, turned 30 deg: re-centred on the rim the
     bottom landed on, the strip passed the box's corner with a finger's side edge, where no

@@ -168,6 +168,13 @@ def _outline_distance(fit: FootprintFit, pts: np.ndarray) -> np.ndarray:
 _NO_EDGES = (np.zeros((0, 2)), np.zeros((0, 2)))
 
 
+def _inside_edges(centre: np.ndarray, edges: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """How far a centre stands inside each pad edge that met the outline, less the edge's
+    tolerance (positive: within that pad's strip)."""
+    at, out = edges
+    return np.einsum("ij,ij->i", at - centre, out) - PAD_EDGE_M
+
+
 def circle_residuals(
     x: np.ndarray,
     pts: np.ndarray,
@@ -181,8 +188,7 @@ def circle_residuals(
     the pad within its width meets the pad's face, not its edge."""
     on = np.hypot(pts[:, 0] - x[0], pts[:, 1] - x[1]) - x[2]
     side = normals @ x[:2] - abs(x[2]) - offsets
-    at, out = edges
-    inside = np.maximum(np.einsum("ij,ij->i", at - x[:2], out) - PAD_EDGE_M, 0.0)
+    inside = np.maximum(_inside_edges(x[:2], edges), 0.0)
     return np.concatenate([on, side, inside])
 
 
@@ -197,12 +203,11 @@ def circle_jacobian(
     n, m = len(pts), len(normals)
     d = pts - x[:2]
     dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
-    at, out = edges
-    jac = np.zeros((n + m + len(at), 3))
+    out = edges[1]
+    jac = np.zeros((n + m + len(out), 3))
     jac[:n, 0], jac[:n, 1], jac[:n, 2] = -d[:, 0] / dist, -d[:, 1] / dist, -1.0
     jac[n : n + m, :2], jac[n : n + m, 2] = normals, -np.sign(x[2]) if x[2] else -1.0
-    active = np.einsum("ij,ij->i", at - x[:2], out) > PAD_EDGE_M
-    jac[n + m :, :2] = np.where(active[:, None], -out, 0.0)
+    jac[n + m :, :2] = np.where((_inside_edges(x[:2], edges) > 0.0)[:, None], -out, 0.0)
     return jac
 
 

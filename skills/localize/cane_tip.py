@@ -65,10 +65,7 @@ class CaneTipProbes:
                 s_in = (
                     float(pad[:2, 3] @ u) + PAD8_RADIUS - result.speed * (PAD_DELAY_S + self._stop_time() / 2)
                 )
-                retreat = ArmShape("tip", max(0.3, s_in - PAD8_RADIUS - 0.03), p.tip_wrist_z).pose(pan)
-                yield _Move(
-                    "back off", np.array([self._robot_q(), retreat]), p.pad_speed_m_s * 2, None, tool=False
-                )
+                yield from self._back_off(pan, s_in - PAD8_RADIUS)
                 return u, s_in, pan
             if result.touched:
                 # Another pad stopped it (a side pad, 7 or 9): something beside the line, pressed
@@ -77,12 +74,16 @@ class CaneTipProbes:
                 # the way just come first, off it.
                 shape = self._tip_at(self._robot_q())
                 if shape is not None:
-                    back = ArmShape("tip", max(0.3, shape.a - 0.03), p.tip_wrist_z).pose(pan)
-                    yield _Move(
-                        "back off", np.array([self._robot_q(), back]), p.pad_speed_m_s * 2, None, tool=False
-                    )
+                    yield from self._back_off(pan, shape.a)
             yield from self._tip_rise(pan)
         return None
+
+    def _back_off(self, pan: float, reach: float) -> Iterator[_Step]:
+        """Back along the cane tip's line to 3 cm short of `reach` (the wrist's, m), unguarded:
+        the way just come."""
+        p = self.params
+        retreat = ArmShape("tip", max(0.3, reach - 0.03), p.tip_wrist_z).pose(pan)
+        yield _Move("back off", np.array([self._robot_q(), retreat]), p.pad_speed_m_s * 2, None, tool=False)
 
     def _lines(self, h: Hypothesis) -> list[tuple[float, float, np.ndarray, float, float]]:
         """The approach lines to try: (crowding, arm heading, direction, start and end reach).

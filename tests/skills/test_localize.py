@@ -361,15 +361,34 @@ def test_a_fingers_side_edge_passing_a_box_corner_stops_before_tipping_it(tmp_pa
 class _StraddlesFrom(LocalizeHypotheses):
     """The localization entered at the fingers' straddles, around a given centre and top."""
 
-    def __init__(self, wc: Workcell, centre: tuple[float, float], top: float) -> None:
+    def __init__(self, wc: Workcell, centre: tuple[float, float], top: float, follow: bool = True) -> None:
         super().__init__("Localize", wc)
-        self._at, self._top_at = np.array(centre), top
+        # follow False: as where the gripper's bottom landed on the top (they may not start again)
+        self._at, self._top_at, self._follow = np.array(centre), top, follow
 
     def _localize(self, h):
         yaw0 = math.atan2(h.axis[1], h.axis[0])
-        return (yield from self._fingers(h, self._at, [], self._top_at, yaw0, follow_finger=self.follow))
+        return (yield from self._fingers(h, self._at, [], self._top_at, yaw0, follow_finger=self._follow))
 
-    follow = True  # False: as where the gripper's bottom landed on the top (they may not start again)
+
+def _straddles_find_it(tmp_path, spec: str, start, top_above: float, shape: str, follow: bool = True) -> None:
+    """One object alone; the straddles entered at `start(centre, hypothesis, object)` with the
+    top `top_above` over the object's own: they find it unmoved (`_finds_it_unmoved`)."""
+    scn = scenario(tmp_path, [spec], region=(0.69, 0.71, -0.01, 0.01), budget=150)
+    episode = started(scn)
+    try:
+        thing = episode.judge.world.objects[0]
+        centre, h = as_a_sweep_leaves_it(thing)
+        wc = workcell(scn)
+        top = wc.table_height + thing.height + top_above
+        localize = _StraddlesFrom(wc, start(centre, h, thing), top, follow)
+        root = py_trees.composites.Sequence(
+            "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]
+        )
+        with_tree(episode, root)
+        _finds_it_unmoved(episode, centre, shape)
+    finally:
+        episode.client.disconnect()
 
 
 def test_a_finger_held_back_by_its_outer_face_leads_the_straddles_past_it(tmp_path):
@@ -378,25 +397,15 @@ def test_a_finger_held_back_by_its_outer_face_leads_the_straddles_past_it(tmp_pa
     outer face, where no taxel is, and was held back; the taxels felt nothing, the straddles
     moved across and a finger came down onto the box's top at 167 N. Now they start again
     past the face that was held back, and find the box."""
-    scn = scenario(tmp_path, [BOX], region=(0.69, 0.71, -0.01, 0.01), budget=150)
-    episode = started(scn)
-    try:
-        box = episode.judge.world.objects[0]
-        centre, h = as_a_sweep_leaves_it(box)
+
+    def start(centre, _h, box):
         (dx, dy), yaw = np.array(box.footprint) / 2, box.initial_yaw
         near_x = centre[0] - (dx * abs(math.cos(yaw)) + dy * abs(math.sin(yaw)))  # the box's near side
         # The finger ahead's outer face 1 cm short of it: the line runs along x through the box.
         reach = LocalizeParams().open_width_m / 2 + rm.FINGER_THICKNESS
-        start = (near_x - reach - 0.01, centre[1] + 0.01)
-        wc = workcell(scn)
-        localize = _StraddlesFrom(wc, start, wc.table_height + box.height + 0.05)
-        root = py_trees.composites.Sequence(
-            "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]
-        )
-        with_tree(episode, root)
-        _finds_it_unmoved(episode, centre, "box")
-    finally:
-        episode.client.disconnect()
+        return (near_x - reach - 0.01, centre[1] + 0.01)
+
+    _straddles_find_it(tmp_path, BOX, start, 0.05, "box")
 
 
 def test_straddles_where_a_top_was_landed_on_go_towards_a_finger_that_came_down_onto_it(tmp_path):
@@ -405,22 +414,11 @@ def test_straddles_where_a_top_was_landed_on_go_towards_a_finger_that_came_down_
     that finger) sent the next straddles across the strip, each onto the top again, and the can
     was left unknown (a can 11 cm across the line from its guess, seed 18 without a side probe).
     The next straddle goes half way to that finger."""
-    scn = scenario(tmp_path, [CAN], region=(0.69, 0.71, -0.01, 0.01), budget=150)
-    episode = started(scn)
-    try:
-        can = episode.judge.world.objects[0]
-        centre, h = as_a_sweep_leaves_it(can)
-        start = centre + 0.065 * np.array(h.axis)  # along the closing axis: a fingertip over the top
-        wc = workcell(scn)
-        localize = _StraddlesFrom(wc, tuple(start), wc.table_height + can.height)
-        localize.follow = False
-        root = py_trees.composites.Sequence(
-            "Probe", memory=True, children=[CalibrateSkin(), Put(KEY, [h]), localize]
-        )
-        with_tree(episode, root)
-        _finds_it_unmoved(episode, centre, "cylinder")
-    finally:
-        episode.client.disconnect()
+
+    def start(centre, h, _can):
+        return tuple(centre + 0.065 * np.array(h.axis))  # along the closing axis: a fingertip over the top
+
+    _straddles_find_it(tmp_path, CAN, start, 0.0, "cylinder", follow=False)
 
 
 def test_a_blip_of_the_grippers_bottom_on_the_way_down_to_a_top_does_not_stop_it(tmp_path):

@@ -31,8 +31,9 @@ from skills.calibrate import CalibrateSkin
 from skills.grasp import GraspLog, LetGo, grasp_sequence
 from skills.grasp_plan import GraspParams, ObjectEstimate, arm_around, as_estimate
 from skills.localize import LocalizeParams
+from skills.localize.outline import _inside
 from skills.place import PlaceParams, place_sequence
-from skills.relocalize import relocalize_subtree
+from skills.relocalize import FOUND_IT, NOT_FOUND, WHERE_IT_STANDS, relocalize_subtree
 from skills.sim_timeout import SimTimeout
 from skills.verify import VerifyGrasp
 from skills.workcell import Workcell
@@ -69,6 +70,7 @@ def look_keys(look: str) -> dict[str, str]:
 
 
 FINAL_KEYS = look_keys("final")
+OBJECT_BUDGET_S = 150.0  # robot time per object beyond its localization's own budget
 LATER_LOOKS = ("final", "last")
 
 
@@ -165,11 +167,46 @@ class OnRetry(MaybeDecorator):
         return self.decorated.status
 
 
+class OnFirst(OnRetry):
+    """Run the child on the first attempt at a target its probes have not pinned down yet."""
+
+    def __init__(
+        self,
+        name: str,
+        child: py_trees.behaviour.Behaviour,
+        attempts: Attempts,
+        target_key: str,
+        hypotheses_key: str,
+    ) -> None:
+        super().__init__(name=name, child=child, attempts=attempts)
+        self.bb = self.attach_blackboard_client(name)
+        self.bb.register_key("target", Access.READ, remap_to=target_key)
+        self.bb.register_key("hypotheses", Access.READ, remap_to=hypotheses_key)
+
+    def initialise(self) -> None:
+        target = self.bb.target
+        hypotheses = self.bb.get("hypotheses") if self.bb.exists("hypotheses") else None
+        found = next((h for h in hypotheses or [] if h.name == target.name), None)
+        pinned = found is None or getattr(found, "localized", True)
+        self._skip = self.attempts_node.tries > 0 or pinned
+
+    def update(self) -> Status:
+        status = super().update()
+        if self._skip:
+            self.feedback_message = "localized already"
+        return status
+
+
 class ForEachObject(MaybeDecorator):
     """Run the child once per hypothesis: the target key holds the current one.
 
     A child's failure is recorded and the next object taken (give up and go on); SUCCESS
     when every hypothesis had its turn. Reads: hypotheses. Writes: target, results.
+    `pending`: only the hypotheses not localized yet, nearest `order_from` first; one that
+    lies within an object localized since is that object, and is passed over; one that its
+    probes did not find (`not_found`, the reason) is dropped, not a failure; one cleared is
+    marked sure (it was held and carried), so that its outline explains the contacts near
+    it when they are clustered again. `append`: add to the results of an earlier round.
     """
 
     def __init__(
@@ -183,14 +220,22 @@ class ForEachObject(MaybeDecorator):
         order_from: tuple[float, float],
         default_height: float = 0.3,
         first: Callable[[Robot, ObjectEstimate], bool] | None = None,
+        pending: bool = False,
+        append: bool = False,
+        duplicate_m: float = 0.02,
+        not_found: str | None = None,
     ) -> None:
         super().__init__(name=name, child=child)
+        self.pending = pending
+        self.append = append
+        self.duplicate_m = duplicate_m
+        self.not_found = not_found
         self.first = first  # whether the arm, as it stands, would take this one first
         self.default_height = default_height
         self.attempts_node = attempts
         self.order_from = order_from
         self.bb = self.attach_blackboard_client(name)
-        self.bb.register_key("hypotheses", Access.READ, remap_to=hypotheses_key)
+        self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
         self.bb.register_key("target", Access.WRITE, remap_to=target_key)
         self.bb.register_key("results", Access.WRITE, remap_to=results_key)
         self._queue: list[ObjectEstimate] = []
@@ -201,11 +246,14 @@ class ForEachObject(MaybeDecorator):
     def setup(self, **kwargs: Any) -> None:
         self._robot = kwargs.get("robot")
 
+    def _hypotheses(self) -> list[Any]:
+        return list(self.bb.get("hypotheses") or []) if self.bb.exists("hypotheses") else []
+
     def initialise(self) -> None:
-        hypotheses = self.bb.get("hypotheses") if self.bb.exists("hypotheses") else []
-        estimates = [
-            as_estimate(h, f"object_{i}", self.default_height) for i, h in enumerate(hypotheses or [])
-        ]
+        hypotheses = self._hypotheses()
+        if self.pending:
+            hypotheses = [h for h in hypotheses if not getattr(h, "localized", False)]
+        estimates = [as_estimate(h, f"object_{i}", self.default_height) for i, h in enumerate(hypotheses)]
         bx, by = self.order_from
         # Nearest the bin first: the carries are short and the arm leaves the far side untouched.
         # But first the one the open fingers stand around (its localization's last straddle).
@@ -213,18 +261,35 @@ class ForEachObject(MaybeDecorator):
             estimates,
             key=lambda e: (not self._takes_first(e), math.hypot(e.center_xy[0] - bx, e.center_xy[1] - by)),
         )
-        self.bb.results = []
+        if not (self.append and self.bb.exists("results") and self.bb.results is not None):
+            self.bb.results = []
         self._has_target = self._next()
 
     def _takes_first(self, estimate: ObjectEstimate) -> bool:
         return self.first is not None and self._robot is not None and self.first(self._robot, estimate)
 
     def _next(self) -> bool:
-        if not self._queue:
-            return False
-        self.bb.target = self._queue.pop(0)
-        self._start = self._robot.time if self._robot is not None else 0.0
-        return True
+        while self._queue:
+            target = self._queue.pop(0)
+            if self.pending and self._dropped_or_localized_at(target):
+                continue  # what the sweep felt there was an object pinned down (and taken) since
+            self.bb.target = target
+            self._start = self._robot.time if self._robot is not None else 0.0
+            return True
+        return False
+
+    def _dropped_or_localized_at(self, target: ObjectEstimate) -> bool:
+        hypotheses = self._hypotheses()
+        if all(h.name != target.name for h in hypotheses):
+            return True
+        xy = target.center_xy
+        return any(getattr(h, "explains", False) and _inside(xy, h, self.duplicate_m) for h in hypotheses)
+
+    def _mark_sure(self, name: str) -> None:
+        self.bb.hypotheses = [
+            h.with_(confidence=max(h.confidence, 1.0)) if h.name == name and h.localized else h
+            for h in self._hypotheses()
+        ]
 
     def runs_child(self) -> bool:
         return self._has_target
@@ -247,17 +312,24 @@ class ForEachObject(MaybeDecorator):
                 if leaf is not None:
                     reasons.append(f"{leaf[0]}: {leaf[1]}" if leaf[1] else leaf[0])
             now = self._robot.time if self._robot is not None else 0.0
-            self.bb.results = [
-                *self.bb.results,
-                {
-                    "hypothesis": target.name,
-                    "estimate_xy": [round(v, 4) for v in target.center_xy],
-                    "cleared": status == Status.SUCCESS,
-                    "attempts": max(node.tries, 1),
-                    "failures": reasons,
-                    "robot_time_s": round(now - self._start, 2),
-                },
-            ]
+            dropped = self.not_found is not None and reasons == [self.not_found]
+            if status == Status.SUCCESS and self.pending:
+                self._mark_sure(target.name)
+            self.bb.results = (
+                self.bb.results
+                if dropped
+                else [
+                    *self.bb.results,
+                    {
+                        "hypothesis": target.name,
+                        "estimate_xy": [round(v, 4) for v in target.center_xy],
+                        "cleared": status == Status.SUCCESS,
+                        "attempts": max(node.tries, 1),
+                        "failures": reasons,
+                        "robot_time_s": round(now - self._start, 2),
+                    },
+                ]
+            )
             if self._next():
                 self.decorated.stop(Status.INVALID)
                 return Status.RUNNING
@@ -267,19 +339,9 @@ class ForEachObject(MaybeDecorator):
         return Status.RUNNING
 
 
-def explore_subtree(
-    scenario: Scenario, workcell: Workcell, hypotheses_key: str, look: str = "first"
-) -> py_trees.behaviour.Behaviour:
-    """Explore: issue 4's cane sweep, contact clustering and localization, under this task's keys.
-
-    The first look leaves the shadows behind the objects it found for the later looks
-    ("final", "last": each with its own keys), which go on from the coverage map once the
-    objects found before are in the bin: cane-tip passes over only what is left unexplored.
-    """
-    from tasks.explore_table import explore_subtree as issue4_explore
-
+def _explore_keys(look: str, hypotheses_key: str) -> dict[str, str]:
     prefix = f"{NAMESPACE}/" if look == "first" else f"{NAMESPACE}/{look}_"
-    keys = {
+    return {
         "contacts_key": f"{prefix}contacts",
         "coverage_key": f"{NAMESPACE}/coverage",
         "hypotheses_key": hypotheses_key,
@@ -289,9 +351,35 @@ def explore_subtree(
         "phases_key": f"{prefix}phases",
         "workcell_key": f"{NAMESPACE}/workcell",
     }
+
+
+def explore_subtree(
+    scenario: Scenario, workcell: Workcell, hypotheses_key: str, look: str = "first"
+) -> py_trees.behaviour.Behaviour:
+    """Explore: issue 4's cane sweep and contact clustering, under this task's keys.
+
+    Each hypothesis is localized later, just before its grasp (`object_subtree`). The first
+    look leaves the shadows behind the objects it found for the later looks ("final",
+    "last": each with its own keys), which go on from the coverage map once the objects
+    found before are in the bin: cane-tip passes over only what is left unexplored.
+    """
+    from tasks.explore_table import explore_subtree as issue4_explore
+
+    keys = _explore_keys(look, hypotheses_key)
     return issue4_explore(
-        scenario, workcell, hypotheses_key, keys, shadows=False, resume=look != "first", hand_off=True
+        scenario, workcell, hypotheses_key, keys, shadows=False, resume=look != "first", localize=False
     )
+
+
+def cluster_again(
+    scenario: Scenario, workcell: Workcell, look: str = "first"
+) -> py_trees.behaviour.Behaviour:
+    """Cluster again the contacts that the objects a look pinned down do not explain (one
+    clustered in with another object's): what they become is cleared in turn."""
+    from tasks.explore_table import cluster_node
+
+    hypotheses_key = look_keys(look)["hypotheses_key"] if look != "first" else KEYS["hypotheses_key"]
+    return cluster_node("Cluster New Contacts", scenario, workcell, _explore_keys(look, hypotheses_key))
 
 
 def _only(keys: dict[str, str], names: tuple[str, ...]) -> dict[str, str]:
@@ -307,7 +395,8 @@ def object_subtree(
     attempts: int,
     budget_s: float,
 ) -> tuple[py_trees.behaviour.Behaviour, Attempts]:
-    """Approach, grasp, verify, place; a retry first lets go and localizes the object afresh.
+    """Localize (a hypothesis the sweep left), approach, grasp, verify, place; a retry first
+    lets go and localizes the object afresh.
 
     Within a budget of robot time per object.
     """
@@ -321,7 +410,7 @@ def object_subtree(
         ],
     )
     attempt = py_trees.composites.Sequence("Attempt", memory=True, children=[])
-    retry = Attempts("Attempts", attempt, attempts, final=("Where It Stands",))
+    retry = Attempts("Attempts", attempt, attempts, final=(WHERE_IT_STANDS, FOUND_IT))
     # A retry needs where the object stands now: for a cylinder one closing direction pins that
     # down to about 2 mm (three take 10 s more for the footprint, known already). A box the
     # failed grasp may have turned gets every direction (three_objects seed 74: a box turned
@@ -335,36 +424,71 @@ def object_subtree(
             relocalize_subtree(workcell, once, keys),
         ],
     )
-    relocalize = OnRetry("On Retry", again, retry)
-    attempt.add_children([relocalize, pick_and_place])
+    first = OnFirst(
+        "On First",
+        relocalize_subtree(workcell, localize, keys, first=True),
+        retry,
+        keys["target_key"],
+        keys["hypotheses_key"],
+    )
+    attempt.add_children([first, OnRetry("On Retry", again, retry), pick_and_place])
     return SimTimeout("Object Budget", retry, duration_s=budget_s), retry
 
 
-def clearing(scenario: Scenario, workcell: Workcell, look: str = "first") -> ForEachObject:
-    """For each hypothesis of a look: pick it and place it in the bin."""
+def clearing(
+    scenario: Scenario, workcell: Workcell, look: str = "first", again: bool = False
+) -> ForEachObject:
+    """For each hypothesis of a look (`again`: each one clustered again since): localize it,
+    pick it and place it in the bin."""
     grasp = skill_params(scenario, "grasp", GraspParams)
     place = skill_params(scenario, "place", PlaceParams)
     localize = skill_params(scenario, "localize", LocalizeParams)
     keys = {**KEYS, **(look_keys(look) if look != "first" else {})}
-    per_object, attempts = object_subtree(workcell, grasp, place, localize, keys, attempts=3, budget_s=150.0)
+    per_object, attempts = object_subtree(
+        workcell, grasp, place, localize, keys, attempts=3, budget_s=OBJECT_BUDGET_S + localize.budget_s
+    )
     names = {
         "first": "For Each Object",
         "final": "For Each Object Left",
         "last": "For Each Object Found Last",
     }
     return ForEachObject(
-        names[look],
+        names[look] + (" Again" if again else ""),
         per_object,
         attempts,
         keys["hypotheses_key"],
         keys["target_key"],
         keys["results_key"],
-        workcell.bin_position,
+        # Nearest the base first: each one taken away clears the way to those behind it.
+        (0.0, 0.0),
         workcell.max_object_height,
         # The one the open fingers stand around already (its localization's last straddle).
         first=lambda robot, estimate: arm_around(
             robot.commanded_q, robot.sense().gripper_width, estimate, grasp, workcell.table_height
         ),
+        pending=True,
+        append=again,
+        duplicate_m=localize.duplicate_m,
+        not_found=f"{FOUND_IT}: {NOT_FOUND}",
+    )
+
+
+def look_subtree(scenario: Scenario, workcell: Workcell, look: str = "first") -> py_trees.behaviour.Behaviour:
+    """One look: explore, clear what it found, cluster again what that left unexplained, clear it."""
+    hypotheses_key = look_keys(look)["hypotheses_key"] if look != "first" else KEYS["hypotheses_key"]
+    names = {"first": ("Explored", "First Look"), "final": ("Explored Again", "Look Again")}
+    explored, name = names.get(look, ("Explored Last", "Last Look"))
+    return py_trees.composites.Sequence(
+        name,
+        memory=True,
+        children=[
+            py_trees.decorators.FailureIsSuccess(
+                explored, explore_subtree(scenario, workcell, hypotheses_key, look)
+            ),
+            clearing(scenario, workcell, look),
+            cluster_again(scenario, workcell, look),
+            clearing(scenario, workcell, look, again=True),
+        ],
     )
 
 
@@ -385,30 +509,20 @@ class ClearedAny(py_trees.behaviour.Behaviour):
 
 
 def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviour:
-    def later_look(look: str, name: str) -> py_trees.behaviour.Behaviour:
-        return py_trees.composites.Sequence(
-            name,
-            memory=True,
-            children=[
-                explore_subtree(scenario, workcell, look_keys(look)["hypotheses_key"], look),
-                clearing(scenario, workcell, look),
-            ],
-        )
-
     # Once the final look's objects are gone, a last look over the shadows they cast then.
     last_look = py_trees.composites.Sequence(
         "Then",
         memory=True,
         children=[
             ClearedAny("Cleared Any?", FINAL_KEYS["results_key"]),
-            later_look("last", "Last Look"),
+            look_subtree(scenario, workcell, "last"),
         ],
     )
     final_look = py_trees.composites.Sequence(
         "Final Look",
         memory=True,
         children=[
-            later_look("final", "Look Again"),
+            look_subtree(scenario, workcell, "final"),
             py_trees.decorators.FailureIsSuccess("Looked Last", last_look),
         ],
     )
@@ -417,10 +531,7 @@ def build(scenario: Scenario, workcell: Workcell) -> py_trees.behaviour.Behaviou
         memory=True,
         children=[
             CalibrateSkin(),
-            py_trees.decorators.FailureIsSuccess(
-                "Explored", explore_subtree(scenario, workcell, KEYS["hypotheses_key"])
-            ),
-            clearing(scenario, workcell),
+            look_subtree(scenario, workcell),
             py_trees.decorators.FailureIsSuccess("Looked Again", final_look),
         ],
     )

@@ -113,6 +113,22 @@ class PhaseClock(py_trees.decorators.Decorator):
         return status
 
 
+def cluster_node(name: str, scenario: Scenario, workcell: Workcell, keys: dict[str, str]) -> ClusterContacts:
+    """The clustering of the contacts under `keys` into hypotheses (those localized kept)."""
+    return ClusterContacts(
+        name,
+        skill_params(scenario, "cluster", ClusterParams),
+        contacts_key=keys["contacts_key"],
+        coverage_key=keys["coverage_key"],
+        hypotheses_key=keys["hypotheses_key"],
+        labels_key=keys["labels_key"],
+        table_z=workcell.table_height,
+        rejected_key=keys["rejected_key"],
+        members_key=keys.get("members_key", f"{keys['labels_key']}_members"),
+        max_height=workcell.max_object_height,
+    )
+
+
 def explore_subtree(
     scenario: Scenario,
     workcell: Workcell,
@@ -121,6 +137,7 @@ def explore_subtree(
     shadows: bool = True,
     resume: bool = False,
     hand_off: bool = False,
+    localize: bool = True,
 ) -> py_trees.behaviour.Behaviour:
     """Sweep, cluster and localize: contacts -> localized hypotheses on `hypotheses_key`.
 
@@ -138,13 +155,14 @@ def explore_subtree(
     `coverage_key`) once the objects it found are gone: only passes (of the cane, or its
     tips) over what that look left unexplored. `hand_off` True: the localizations leave the
     open fingers around the last object they pinned down (clear_table grasps it from there).
+    `localize` False: the sweep and the clustering only (clear_table pins each hypothesis down
+    just before it grasps it, then clusters again what the objects it found do not explain).
     """
     k = dict(KEYS if keys is None else keys)
     if hypotheses_key is not None:
         k["hypotheses_key"] = hypotheses_key
     budget = scenario.budget.robot_time_s
     sweep_params = skill_params(scenario, "sweep", SweepParams)
-    cluster_params = skill_params(scenario, "cluster", ClusterParams)
     localize_params = skill_params(scenario, "localize", LocalizeParams)
 
     def sweep(name: str, phase: str, share: float) -> py_trees.behaviour.Behaviour:
@@ -163,20 +181,9 @@ def explore_subtree(
         )
 
     def cluster(name: str) -> py_trees.behaviour.Behaviour:
-        return ClusterContacts(
-            name,
-            cluster_params,
-            contacts_key=k["contacts_key"],
-            coverage_key=k["coverage_key"],
-            hypotheses_key=k["hypotheses_key"],
-            labels_key=k["labels_key"],
-            table_z=workcell.table_height,
-            rejected_key=k["rejected_key"],
-            members_key=k.get("members_key", f"{k['labels_key']}_members"),
-            max_height=workcell.max_object_height,
-        )
+        return cluster_node(name, scenario, workcell, k)
 
-    def localize(name: str, share: float) -> py_trees.behaviour.Behaviour:
+    def pin_down(name: str, share: float) -> py_trees.behaviour.Behaviour:
         behaviour = LocalizeHypotheses(
             name,
             workcell,
@@ -196,12 +203,15 @@ def explore_subtree(
     first = "cane" if sweep_params.mode == "whole_body" else "all"
     if resume:
         first = "gaps" if sweep_params.mode == "whole_body" else "tips"
-    children = [sweep("Sweep", first, 0.25), cluster("Cluster Contacts"), localize("Localize", 0.3)]
+    children = [sweep("Sweep", first, 0.25), cluster("Cluster Contacts")]
+    if not localize:
+        return py_trees.composites.Sequence("Explore", memory=True, children=children)
+    children.append(pin_down("Localize", 0.3))
     if shadows:
         children.append(sweep("Shadow Sweep", "tips", 0.06))
     # Contacts that the objects localized do not explain (one clustered in with another
     # object's, or felt in a shadow) are clustered again and pinned down in turn.
-    children += [cluster("Cluster New Contacts"), localize("Localize New", 0.2)]
+    children += [cluster("Cluster New Contacts"), pin_down("Localize New", 0.2)]
     return py_trees.composites.Sequence("Explore", memory=True, children=children)
 
 

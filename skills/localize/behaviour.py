@@ -108,9 +108,13 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         calibration_key: str = "/skin/calibration",
         coverage_key: str | None = None,
         hand_off: bool = False,
+        first_only: bool = False,
     ) -> None:
         super().__init__(name)
         self.workcell = workcell
+        # True: only the first hypothesis on the list is probed; the others stand for obstacles
+        # (clear_table pins one object down just before it grasps it).
+        self.first_only = first_only
         # True: what comes next takes the arm on from the last straddle (clear_table grasps that
         # object from there): no rise at the end.
         self.hand_off = hand_off
@@ -168,9 +172,8 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
 
     def _plan(self) -> Iterator[_Step]:
         # Nearest the base first: each one probed clears the way to those behind it.
-        todo = sorted(
-            (h for h in self._hypotheses() if not h.localized), key=lambda h: math.hypot(*h.position)
-        )
+        todo = [h for h in self._hypotheses() if not h.localized]
+        todo = todo[:1] if self.first_only else sorted(todo, key=lambda h: math.hypot(*h.position))
         names = [h.name for h in todo]
         deferred: set[str] = set()
         p = self.params

@@ -11,6 +11,7 @@ import numpy as np
 
 from robots import model as rm
 from robots.snapshot import Snapshot
+from skills.grasp_plan import as_estimate, closing_candidates
 from skills.guards import GuardSpec
 from skills.hypothesis import UNSURE_CONFIDENCE, Hypothesis
 from skills.localize.outline import (
@@ -218,9 +219,31 @@ class FingerProbes:
             if beside is not None:
                 rim_top, rim_centre = beside
                 return (yield from self._fingers(h, rim_centre, supports, rim_top, yaw0, follow_finger=False))
-        if not (self.hand_off and self._last_one):
+        refined = self._refined(h, fit, centre, height, touches, supports)
+        if self.hand_off and self._last_one:
+            yield from self._face_for_grasp(refined, touches, supports, z_probe)
+        else:
             yield from self._rise_clear()  # in one go: whatever comes next starts from above it all
-        return self._refined(h, fit, centre, height, touches, supports)
+        return refined
+
+    def _face_for_grasp(
+        self, h: Hypothesis, touches: list[Touch], supports: list[Support], z_probe: float
+    ) -> Iterator[_Step]:
+        """A box the grasp takes from here: the open fingers turn about it to the faces it closes
+        on, as between the probing directions. The last direction probed is rarely one (seed 7's
+        box: 40 deg off), and from a direction more than 3 deg off the grasp rises, turns above
+        the box and comes down again (6 s)."""
+        if h.shape != "box" or not self._turn_clear(touches, supports, np.asarray(h.position)):
+            return
+        assert self._robot is not None
+        tool = self._tcp(self._robot.sense())
+        here = math.atan2(tool[1, 1], tool[0, 1])
+        yaw, _ = closing_candidates(as_estimate(h), here, stay=True)[0]
+        if abs(math.remainder(yaw - here, math.pi)) <= math.radians(1.0):
+            return
+        yield from self._turn_to(down_pose((*h.position, z_probe), yaw), self.params.taxel_force_n)
+        if self._result is not None and self._result.touched:
+            yield from self._rise_clear()  # it met something: the grasp comes from above
 
     def _rim_side(self, h: Hypothesis, at: np.ndarray, yaw: float) -> Iterator[_Step]:
         """Pad 10 landed on a top at `at` that the fingers' strip missed: landed again and

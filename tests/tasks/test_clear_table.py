@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -84,10 +85,14 @@ def test_the_tree_reads_like_the_task() -> None:
         assert node in names
     for node in ("Descend To Grasp", "Object Held?", "Carry To Bin", "Released?", "Retreat"):
         assert node in names
-    # The first look clusters again what its localized objects do not explain.
-    first_look = names[: names.index("Explore")]  # iterate() lists children before parents
-    assert first_look.index("Cluster New Contacts") > first_look.index("Localize")
-    assert "Localize New" in first_look
+    # iterate() lists children before parents. The exploration sweeps and clusters only; each
+    # object is localized just before its grasp, and what the objects taken do not explain is
+    # clustered again and cleared in turn.
+    assert "Localize" not in names[: names.index("Explore")]
+    first_look = names[: names.index("First Look")]
+    order = ["Explore", "Localize Target", "Pick And Place", "For Each Object", "Cluster New Contacts"]
+    assert [first_look.index(n) for n in order] == sorted(first_look.index(n) for n in order)
+    assert first_look.index("For Each Object Again") > first_look.index("Cluster New Contacts")
 
 
 def test_attempts_retry_and_keep_each_failing_node() -> None:
@@ -153,14 +158,15 @@ def test_a_retry_relocalizes_first_and_a_final_failure_ends_the_attempts() -> No
 
 
 def _final_look_after(tmp_path: Path, unexplored_m: float) -> tuple[Episode, dict]:
-    """The final look alone, after a first look whose map left only a disc around the can unexplored.
+    """The final look alone (its sweep, then the clearing), after a first look whose map left
+    only a disc around the can unexplored.
 
     The test reads the can's true place to make that map; the look itself never does.
     """
     from skills.calibrate import CalibrateSkin
     from skills.coverage import CoverageMap
     from skills.sweep_plan import SweepParams
-    from tasks.clear_table import FINAL_KEYS, KEYS, explore_subtree
+    from tasks.clear_table import FINAL_KEYS, KEYS, look_subtree
     from tasks.params import skill_params
     from tests.explore_setup import Put, run_until_done, scenario, started, with_tree
 
@@ -175,11 +181,11 @@ def _final_look_after(tmp_path: Path, unexplored_m: float) -> tuple[Episode, dic
     can = np.array(episode.judge.world.objects[0].initial_position[:2])
     first = CoverageMap(cell, skill_params(scn, "sweep", SweepParams))
     first.covered[:] = np.hypot(first.x - can[0], first.y - can[1]) > unexplored_m
-    look = explore_subtree(scn, cell, FINAL_KEYS["hypotheses_key"], "final")
+    look = look_subtree(scn, cell, "final")
     root = py_trees.composites.Sequence(
         "Test", memory=True, children=[Put(KEYS["coverage_key"], first), CalibrateSkin(), look]
     )
-    assert run_until_done(with_tree(episode, root), 200.0) == Status.SUCCESS
+    assert run_until_done(with_tree(episode, root), 300.0) == Status.SUCCESS
     storage = py_trees.blackboard.Blackboard.storage
     return episode, {
         "hypotheses": storage.get(FINAL_KEYS["hypotheses_key"]) or [],
@@ -189,9 +195,14 @@ def _final_look_after(tmp_path: Path, unexplored_m: float) -> tuple[Episode, dic
 
 
 def test_the_final_look_finds_what_the_first_left_unexplored(tmp_path: Path) -> None:
-    _, found = _final_look_after(tmp_path, unexplored_m=0.12)
-    assert len(found["hypotheses"]) == 1
-    assert np.hypot(*(np.array(found["hypotheses"][0].position) - found["can"])) < 0.01
+    episode, found = _final_look_after(tmp_path, unexplored_m=0.12)
+    try:
+        assert len(found["hypotheses"]) == 1
+        assert np.hypot(*(np.array(found["hypotheses"][0].position) - found["can"])) < 0.01
+        (report,) = episode.judge.evaluate()["objects"]
+        assert report["in_bin"], report  # and it clears what it found
+    finally:
+        episode.client.disconnect()
 
 
 def test_the_final_look_does_not_sweep_again_what_the_first_covered(tmp_path: Path) -> None:
@@ -222,30 +233,43 @@ def test_a_last_look_follows_only_a_final_look_that_cleared_something() -> None:
         assert check.status == status
 
 
-def test_the_grasp_goes_on_from_where_the_probes_left_the_fingers(tmp_path: Path) -> None:
-    """Localized with the hand-off, the can is grasped from its last straddle (closing along the
-    fingers' last direction, not approached from above again), then binned, standing until lifted."""
+@pytest.mark.parametrize(
+    "shape",
+    [
+        "{name: can, shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}",
+        # Its faces 25 deg off every direction the probes take: the fingers turn to them.
+        "{name: box, shape: box, size: [0.06, 0.06, 0.18], mass: 0.25, yaw_deg: 25}",
+    ],
+    ids=["can", "box"],
+)
+def test_each_object_is_localized_then_grasped_from_where_its_probes_left_the_fingers(
+    tmp_path: Path, shape: str
+) -> None:
+    """From the hypothesis a sweep leaves, the clearing localizes the object and grasps it from
+    its last straddle (closing along the fingers' direction, not approached from above again),
+    then bins it, standing until lifted; the refined hypothesis replaces the sweep's."""
     from skills.calibrate import CalibrateSkin
-    from skills.localize import LocalizeHypotheses
     from tasks.clear_table import KEYS, clearing
     from tests.explore_setup import Put, as_a_sweep_leaves_it, run_until_done, scenario, started, with_tree
 
-    can = "{name: can, shape: cylinder, radius: 0.035, height: 0.20, mass: 0.3}"
-    scn = scenario(tmp_path, [can], task="clear_table", region=(0.69, 0.71, -0.01, 0.01), budget=200)
+    scn = scenario(tmp_path, [shape], task="clear_table", region=(0.69, 0.71, -0.01, 0.01), budget=200)
     episode = started(scn)
     try:
-        _, h = as_a_sweep_leaves_it(episode.judge.world.objects[0])
+        centre, h = as_a_sweep_leaves_it(episode.judge.world.objects[0])
         cell = workcell(scn)
-        localize = LocalizeHypotheses("Localize", cell, hypotheses_key=KEYS["hypotheses_key"], hand_off=True)
         root = py_trees.composites.Sequence(
             "Probe And Pick",
             memory=True,
-            children=[CalibrateSkin(), Put(KEYS["hypotheses_key"], [h]), localize, clearing(scn, cell)],
+            children=[CalibrateSkin(), Put(KEYS["hypotheses_key"], [h]), clearing(scn, cell)],
         )
         with_tree(episode, root)
         assert run_until_done(episode, 200) == Status.SUCCESS
-        events = [e["event"] for e in py_trees.blackboard.Blackboard.storage[KEYS["log_key"]].events]
-        assert "grasp from around the object (its probes left the fingers there)" in events
+        storage = py_trees.blackboard.Blackboard.storage
+        events = [e["event"] for e in storage[KEYS["log_key"]].events]
+        assert events[0] == "grasp from around the object (its probes left the fingers there)", events
+        assert events.count("grasp attempt") == 1, events
+        (found,) = storage[KEYS["hypotheses_key"]]
+        assert found.localized and math.dist(found.position, centre) < 0.005, found
         (report,) = episode.judge.evaluate()["objects"]
         assert report["in_bin"] and not report["toppled"], report
     finally:

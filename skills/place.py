@@ -64,9 +64,9 @@ class PlaceParams(BaseModel):
     """Acceleration (and, squared, jerk) limits of the carry as a fraction of the arm's."""
     lower_speed_m_s: float = Field(0.3, gt=0.0)
     """Into the bin: a wrist touch (the object meeting something) stops it within a period."""
-    lift_speed_m_s: float = Field(0.2, gt=0.0)
+    lift_speed_m_s: float = Field(0.35, gt=0.0)
     """Up to the carry height with the object in the fingers."""
-    retreat_speed_m_s: float = Field(0.5, gt=0.0)
+    retreat_speed_m_s: float = Field(1.0, gt=0.0)
     """Empty fingers up out of the bin: nothing to lose."""
     open_extra_m: float = Field(0.03, ge=0.0)
     """Open this much wider than the object to let go (the walls are near)."""

@@ -24,7 +24,7 @@ from robots.model import MAX_ACCELERATION, MAX_VELOCITY, TOOL_OFFSET
 from skills.motion.timing import TimedPath
 
 MIN_RAMP_S = 0.08  # the shortest speed-up or slow-down (s)
-CURVATURE_SHARE = 0.5  # of each joint's acceleration limit left for the path's bends
+PROFILE_CANDIDATES = 40  # cruise speeds tried, up to the limit
 
 
 class PathTrajectory(TimedPath):
@@ -99,14 +99,38 @@ def time_dense_path(
         tool_speed_m_s / max(float(tool_rate.max()), 1e-9),
         float(np.min(vmax / np.maximum(slope.max(axis=0), 1e-9))),
     )
-    # The bends take v^2 * q'' of each joint's acceleration: keep that within its share.
-    bend_limit = np.sqrt(CURVATURE_SHARE * amax / np.maximum(bend.max(axis=0), 1e-9))
-    speed = min(speed, float(np.min(bend_limit)))
-    accel = float(np.min((1 - CURVATURE_SHARE) * amax / np.maximum(slope.max(axis=0), 1e-9)))
-    # A raised-cosine ramp to speed v over time T peaks at pi v / (2 T).
-    ramp = max(MIN_RAMP_S, math.pi * speed / (2 * accel))
-    if speed * ramp > s[-1]:  # too short to cruise: slower, so both ramps fit
-        speed = s[-1] / ramp
-        ramp = max(MIN_RAMP_S, math.pi * speed / (2 * accel))
-        speed = min(speed, s[-1] / ramp)
+    speed, ramp = _fastest_profile(float(s[-1]), speed, slope.max(axis=0), bend.max(axis=0), amax)
     return PathTrajectory(points, spline, speed, ramp)
+
+
+def _fastest_profile(
+    length: float, v_max: float, slope: np.ndarray, bend: np.ndarray, amax: np.ndarray
+) -> tuple[float, float]:
+    """The cruise speed and ramp time (arc length units) that follow the path soonest.
+
+    A joint's acceleration is q'' v^2 on the path's bends plus q' s'' on the ramps: what the
+    cruise speed leaves of each joint's limit the ramps may take. Split half and half, a
+    35 cm retreat out of the bin (its shoulder's bend the limit) cruised at a third of what
+    its ramps allowed and ramped for 1.2 s: 1.85 s in all, 1.1 s now.
+    """
+
+    def timed(v: float) -> tuple[float, float, float] | None:
+        room = amax - v * v * bend
+        if np.any(room <= 0.0):
+            return None
+        accel = float(np.min(room / np.maximum(slope, 1e-9)))
+        # A raised-cosine ramp to speed v over time T peaks at pi v / (2 T).
+        ramp = max(MIN_RAMP_S, math.pi * v / (2 * accel))
+        if v * ramp > length:  # too short to cruise: slower, so both ramps fit
+            v = length / ramp
+            ramp = max(MIN_RAMP_S, math.pi * v / (2 * accel))
+            v = min(v, length / ramp)
+        return length / v + ramp, v, ramp
+
+    options = [timed(v) for v in np.linspace(v_max / PROFILE_CANDIDATES, v_max, PROFILE_CANDIDATES)]
+    best = min((o for o in options if o is not None), default=None)
+    if best is None:  # bends too sharp for any of them: the slowest candidate's bends
+        v = float(np.min(np.sqrt(0.5 * amax / np.maximum(bend, 1e-9))))
+        best = timed(min(v, v_max))
+    assert best is not None
+    return best[1], best[2]

@@ -28,9 +28,19 @@ def test_a_tool_line_takes_about_its_length_over_the_speed(xy, drop, speed):
     assert trajectory.duration < 0.6 * time_path(path).duration or speed < 0.1  # the old cap
 
 
-def test_the_timed_line_stays_on_the_line_within_the_limits_and_ends_at_rest():
-    path = _line((0.5, -0.3), 0.45, 0.3)
-    trajectory = time_dense_path(path, 0.4)
+@pytest.mark.parametrize(
+    ("xy", "z", "drop", "speed"),
+    [
+        ((0.5, -0.3), 0.45, 0.3, 0.4),
+        # Out of the bin, up, as fast as the ramps allow: its shoulder's bend is the limit.
+        ((-0.1, 0.865), 0.3, -0.3, 1.0),
+        ((0.67, -0.15), 0.448, -0.35, 0.35),  # a lift to the carry height
+        ((0.9, 0.35), 0.5, 0.1, 0.05),
+    ],
+)
+def test_the_timed_line_stays_on_the_line_within_the_limits_and_ends_at_rest(xy, z, drop, speed):
+    path = _line(xy, z, drop)
+    trajectory = time_dense_path(path, speed)
     times = np.linspace(0.0, trajectory.duration, 600)
     qs, qds = trajectory.sample_many(times)
     assert np.allclose(qs[0], path[0]) and np.allclose(qs[-1], path[-1], atol=1e-9)
@@ -44,7 +54,7 @@ def test_the_timed_line_stays_on_the_line_within_the_limits_and_ends_at_rest():
         p = tool_pose(q)[:3, 3] - start
         assert np.linalg.norm(p - axis * (p @ axis)) < 0.001  # off the line by under a millimetre
     speeds = np.linalg.norm(np.diff([tool_pose(q)[:3, 3] for q in qs], axis=0), axis=1) / np.diff(times)
-    assert speeds.max() < 0.4 * 1.05
+    assert speeds.max() < speed * 1.05
 
 
 def test_a_path_that_does_not_move_is_a_hold():

@@ -1,13 +1,15 @@
 """clear_table: find every object by touch, grasp it, carry it to the bin, release it.
 
 What it is: the seed system end to end (seed 002). The robot, knowing only its
-workcell, calibrates its skin, explores the table (issue 4's explore subtree:
-sweeps, clustering of the contacts into hypotheses, localization by probing; an
-exploration phase that runs out of its budget leaves what it found so far), then
-for each hypothesis: plans a grasp, approaches, descends, closes (with or without
+workcell, calibrates its skin, explores the table (issue 4's sweeps and clustering
+of the contacts into hypotheses; an exploration phase that runs out of its budget
+leaves what it found so far), then for each hypothesis, nearest the base first:
+localizes it by probing (issue 4's, on that one; the open fingers are left around
+it for the grasp), plans a grasp, approaches, descends, closes (with or without
 haptic feedback: the `grasp.haptic_feedback` parameter the `haptic` and `blind`
 variants set), lifts, verifies the grasp by touch and weight,
-carries the object to the bin and confirms the release. A failed attempt is tried
+carries the object to the bin and confirms the release; then clusters again the
+contacts that the objects taken do not explain, and clears those. A failed attempt is tried
 again (within the attempts and the per-object budget) from the estimate the last
 attempt's touches corrected; then the object is given up and the next one taken.
 Randomized: object positions (and yaw, sizes, masses where the scenario gives

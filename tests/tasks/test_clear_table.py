@@ -129,6 +129,75 @@ def test_attempts_retry_and_keep_each_failing_node() -> None:
     py_trees.blackboard.Blackboard.clear()
 
 
+class _FakeLocalizeAndPick(py_trees.behaviour.Behaviour):
+    """h0 is found (a 7 cm can where the sweep left it) and binned; h2 is not found."""
+
+    def __init__(self) -> None:
+        from skills.relocalize import FOUND_IT
+
+        super().__init__(FOUND_IT)
+        self.bb = self.attach_blackboard_client("fake")
+        self.bb.register_key("/t/target", py_trees.common.Access.READ)
+        self.bb.register_key("/t/hypotheses", py_trees.common.Access.WRITE)
+        self.seen: list[str] = []
+
+    def update(self) -> Status:
+        from skills.relocalize import NOT_FOUND
+
+        name = self.bb.get("/t/target").name
+        self.seen.append(name)
+        if name == "h2":
+            self.feedback_message = NOT_FOUND
+            return Status.FAILURE
+        found = [
+            h.with_(localized=True, size=(0.07, 0.07)) if h.name == name else h
+            for h in self.bb.get("/t/hypotheses")
+        ]
+        self.bb.set("/t/hypotheses", found)
+        return Status.SUCCESS
+
+
+def test_the_clearing_passes_over_what_an_object_taken_explains_and_drops_what_was_not_found() -> None:
+    """Pending hypotheses, nearest the base first: h1, the sweep's second of h0's can, lies
+    within its outline once h0 is localized (and binned): passed over; h2's probes found
+    nothing there: dropped, no failure; h0, held and binned, is sure now (it explains the
+    contacts near it when they are clustered again)."""
+    from skills.hypothesis import Hypothesis
+    from skills.relocalize import FOUND_IT, NOT_FOUND
+
+    py_trees.blackboard.Blackboard.clear()
+    setup = py_trees.blackboard.Client(name="setup")
+    setup.register_key("/t/hypotheses", py_trees.common.Access.WRITE)
+    setup.set(
+        "/t/hypotheses",
+        [
+            Hypothesis("h0", (0.70, 0.0), (0.06, 0.06), 0.0, confidence=0.5),
+            Hypothesis("h1", (0.71, 0.01), (0.06, 0.06), 0.0, confidence=0.5),
+            Hypothesis("h2", (0.90, 0.40), (0.06, 0.06), 0.0, confidence=0.5),
+        ],
+    )
+    child = _FakeLocalizeAndPick()
+    retry = Attempts("Attempts", child, attempts=3, final=(FOUND_IT,))
+    each = ForEachObject(
+        "For Each Object",
+        retry,
+        retry,
+        "/t/hypotheses",
+        "/t/target",
+        "/t/results",
+        (0.0, 0.0),
+        pending=True,
+        not_found=f"{FOUND_IT}: {NOT_FOUND}",
+    )
+    assert _tick_until_done(each) == Status.SUCCESS
+    assert child.seen == ["h0", "h2"]
+    results = py_trees.blackboard.Blackboard.get("/t/results")
+    assert [(r["hypothesis"], r["cleared"]) for r in results] == [("h0", True)]
+    (h0,) = [h for h in py_trees.blackboard.Blackboard.get("/t/hypotheses") if h.name == "h0"]
+    assert h0.explains and h0.confidence == 1.0
+    py_trees.blackboard.Blackboard.clear()
+
+
 def _tick_until_done(root: py_trees.behaviour.Behaviour, limit: int = 20) -> Status:
     tree = py_trees.trees.BehaviourTree(root)
     for _ in range(limit):

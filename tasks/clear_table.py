@@ -22,16 +22,14 @@ with the node that failed last (the trial summary counts them by node).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Any
 
 import py_trees
 from py_trees.common import Access, Status
 
-from robots.robot import Robot
 from skills.calibrate import CalibrateSkin
 from skills.grasp import GraspLog, LetGo, grasp_sequence
-from skills.grasp_plan import GraspParams, ObjectEstimate, arm_around, as_estimate
+from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate
 from skills.localize import LocalizeParams
 from skills.localize.outline import _inside
 from skills.place import PlaceParams, place_sequence
@@ -203,8 +201,8 @@ class ForEachObject(MaybeDecorator):
     """Run the child once per hypothesis: the target key holds the current one.
 
     A child's failure is recorded and the next object taken (give up and go on); SUCCESS
-    when every hypothesis had its turn. Reads: hypotheses. Writes: target, results.
-    `pending`: only the hypotheses not localized yet, nearest `order_from` first; one that
+    when every hypothesis had its turn, nearest `order_from` first. Reads: hypotheses.
+    Writes: target, results. `pending`: only the hypotheses not localized yet; one that
     lies within an object localized since is that object, and is passed over; one that its
     probes did not find (`not_found`, the reason) is dropped, not a failure; one cleared is
     marked sure (it was held and carried), so that its outline explains the contacts near
@@ -221,7 +219,6 @@ class ForEachObject(MaybeDecorator):
         results_key: str,
         order_from: tuple[float, float],
         default_height: float = 0.3,
-        first: Callable[[Robot, ObjectEstimate], bool] | None = None,
         pending: bool = False,
         append: bool = False,
         duplicate_m: float = 0.02,
@@ -232,7 +229,6 @@ class ForEachObject(MaybeDecorator):
         self.append = append
         self.duplicate_m = duplicate_m
         self.not_found = not_found
-        self.first = first  # whether the arm, as it stands, would take this one first
         self.default_height = default_height
         self.attempts_node = attempts
         self.order_from = order_from
@@ -257,18 +253,10 @@ class ForEachObject(MaybeDecorator):
             hypotheses = [h for h in hypotheses if not getattr(h, "localized", False)]
         estimates = [as_estimate(h, f"object_{i}", self.default_height) for i, h in enumerate(hypotheses)]
         bx, by = self.order_from
-        # Nearest the bin first: the carries are short and the arm leaves the far side untouched.
-        # But first the one the open fingers stand around (its localization's last straddle).
-        self._queue = sorted(
-            estimates,
-            key=lambda e: (not self._takes_first(e), math.hypot(e.center_xy[0] - bx, e.center_xy[1] - by)),
-        )
+        self._queue = sorted(estimates, key=lambda e: math.hypot(e.center_xy[0] - bx, e.center_xy[1] - by))
         if not (self.append and self.bb.exists("results") and self.bb.results is not None):
             self.bb.results = []
         self._has_target = self._next()
-
-    def _takes_first(self, estimate: ObjectEstimate) -> bool:
-        return self.first is not None and self._robot is not None and self.first(self._robot, estimate)
 
     def _next(self) -> bool:
         while self._queue:
@@ -341,6 +329,10 @@ class ForEachObject(MaybeDecorator):
         return Status.RUNNING
 
 
+def _hypotheses_key(look: str) -> str:
+    return KEYS["hypotheses_key"] if look == "first" else look_keys(look)["hypotheses_key"]
+
+
 def _explore_keys(look: str, hypotheses_key: str) -> dict[str, str]:
     prefix = f"{NAMESPACE}/" if look == "first" else f"{NAMESPACE}/{look}_"
     return {
@@ -380,8 +372,8 @@ def cluster_again(
     clustered in with another object's): what they become is cleared in turn."""
     from tasks.explore_table import cluster_node
 
-    hypotheses_key = look_keys(look)["hypotheses_key"] if look != "first" else KEYS["hypotheses_key"]
-    return cluster_node("Cluster New Contacts", scenario, workcell, _explore_keys(look, hypotheses_key))
+    keys = _explore_keys(look, _hypotheses_key(look))
+    return cluster_node("Cluster New Contacts", scenario, workcell, keys)
 
 
 def _only(keys: dict[str, str], names: tuple[str, ...]) -> dict[str, str]:
@@ -464,10 +456,6 @@ def clearing(
         # Nearest the base first: each one taken away clears the way to those behind it.
         (0.0, 0.0),
         workcell.max_object_height,
-        # The one the open fingers stand around already (its localization's last straddle).
-        first=lambda robot, estimate: arm_around(
-            robot.commanded_q, robot.sense().gripper_width, estimate, grasp, workcell.table_height
-        ),
         pending=True,
         append=again,
         duplicate_m=localize.duplicate_m,
@@ -477,7 +465,6 @@ def clearing(
 
 def look_subtree(scenario: Scenario, workcell: Workcell, look: str = "first") -> py_trees.behaviour.Behaviour:
     """One look: explore, clear what it found, cluster again what that left unexplained, clear it."""
-    hypotheses_key = look_keys(look)["hypotheses_key"] if look != "first" else KEYS["hypotheses_key"]
     names = {"first": ("Explored", "First Look"), "final": ("Explored Again", "Look Again")}
     explored, name = names.get(look, ("Explored Last", "Last Look"))
     return py_trees.composites.Sequence(
@@ -485,7 +472,7 @@ def look_subtree(scenario: Scenario, workcell: Workcell, look: str = "first") ->
         memory=True,
         children=[
             py_trees.decorators.FailureIsSuccess(
-                explored, explore_subtree(scenario, workcell, hypotheses_key, look)
+                explored, explore_subtree(scenario, workcell, _hypotheses_key(look), look)
             ),
             clearing(scenario, workcell, look),
             cluster_again(scenario, workcell, look),

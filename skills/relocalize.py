@@ -32,6 +32,7 @@ from skills.workcell import Workcell
 
 GONE = "nothing there any more"
 NOT_FOUND = "not found where the sweep felt it"
+BLOCKED = "an object not found yet stood in the way of its probes"
 RETRY_UNCERTAINTY_M = (0.04, 0.04)  # how far a failed grasp may have moved it (two sigma)
 MAX_DRIFT_M = 0.15  # an estimate further than this from where the object was found is not believed
 
@@ -124,9 +125,10 @@ class AdoptRelocalized(_Keys):
                     and _inside(h.position, found, self.duplicate_m)
                 )
             ]
+            # Not localized but kept: the probes were stopped by something else (`BLOCKED`).
             self.bb.hypotheses = sorted([*others, found] if found else others, key=lambda h: h.name)
         if found is None or not found.localized:
-            self.feedback_message = NOT_FOUND if self.first else GONE
+            self.feedback_message = (BLOCKED if found else NOT_FOUND) if self.first else GONE
             return Status.FAILURE
         self.bb.target = as_estimate(found, target.name, self.default_height)
         x, y = found.position
@@ -145,7 +147,8 @@ def relocalize_subtree(
     with `first` "Localize Target" (its probes hand the open fingers on to the grasp).
 
     `keys`: target_key, hypotheses_key, results_key, relocalize_key (scratch list),
-    touches_key, rejected_key, coverage_key.
+    touches_key, rejected_key, coverage_key, and with `first` contacts_key (the look's
+    contacts, which its cane-tip landings stopped on something add to).
     """
     localize = LocalizeHypotheses(
         "Localize" if first else "Probe Again",
@@ -157,6 +160,7 @@ def relocalize_subtree(
         coverage_key=keys["coverage_key"],
         hand_off=first,
         first_only=True,
+        contacts_key=keys.get("contacts_key") if first else None,
     )
     return py_trees.composites.Sequence(
         "Localize Target" if first else "Relocalize",

@@ -33,7 +33,7 @@ from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate
 from skills.localize import LocalizeParams
 from skills.localize.outline import _inside
 from skills.place import PlaceParams, place_sequence
-from skills.relocalize import FOUND_IT, NOT_FOUND, WHERE_IT_STANDS, relocalize_subtree
+from skills.relocalize import BLOCKED, FOUND_IT, NOT_FOUND, WHERE_IT_STANDS, relocalize_subtree
 from skills.sim_timeout import SimTimeout
 from skills.verify import VerifyGrasp
 from skills.workcell import Workcell
@@ -52,6 +52,7 @@ KEYS = {
     "results_key": f"{NAMESPACE}/object_results",
     "relocalize_key": f"{NAMESPACE}/relocalize",
     "touches_key": f"{NAMESPACE}/probe_touches",
+    "contacts_key": f"{NAMESPACE}/contacts",
     "rejected_key": f"{NAMESPACE}/rejected",
     "coverage_key": f"{NAMESPACE}/coverage",
 }
@@ -65,6 +66,7 @@ def look_keys(look: str) -> dict[str, str]:
         "hypotheses_key": f"{NAMESPACE}/{look}_hypotheses",
         "results_key": f"{NAMESPACE}/{look}_object_results",
         "touches_key": f"{NAMESPACE}/{look}_probe_touches",
+        "contacts_key": f"{NAMESPACE}/{look}_contacts",
         "rejected_key": f"{NAMESPACE}/{look}_rejected",
     }
 
@@ -204,7 +206,8 @@ class ForEachObject(MaybeDecorator):
     when every hypothesis had its turn, nearest `order_from` first. Reads: hypotheses.
     Writes: target, results. `pending`: only the hypotheses not localized yet; one that
     lies within an object localized since is that object, and is passed over; one that its
-    probes did not find (`not_found`, the reason) is dropped, not a failure; one cleared is
+    probes did not find (`not_found`: the reasons, among them one left to be clustered again,
+    something unfound having stood in its probes' way) is no failure to report; one cleared is
     marked sure (it was held and carried), so that its outline explains the contacts near
     it when they are clustered again. `append`: add to the results of an earlier round.
     """
@@ -222,7 +225,7 @@ class ForEachObject(MaybeDecorator):
         pending: bool = False,
         append: bool = False,
         duplicate_m: float = 0.02,
-        not_found: str | None = None,
+        not_found: tuple[str, ...] = (),
     ) -> None:
         super().__init__(name=name, child=child)
         self.pending = pending
@@ -302,7 +305,7 @@ class ForEachObject(MaybeDecorator):
                 if leaf is not None:
                     reasons.append(f"{leaf[0]}: {leaf[1]}" if leaf[1] else leaf[0])
             now = self._robot.time if self._robot is not None else 0.0
-            dropped = self.not_found is not None and reasons == [self.not_found]
+            dropped = len(reasons) == 1 and reasons[0] in self.not_found
             if status == Status.SUCCESS and self.pending:
                 self._mark_sure(target.name)
             self.bb.results = (
@@ -459,7 +462,7 @@ def clearing(
         pending=True,
         append=again,
         duplicate_m=localize.duplicate_m,
-        not_found=f"{FOUND_IT}: {NOT_FOUND}",
+        not_found=(f"{FOUND_IT}: {NOT_FOUND}", f"{FOUND_IT}: {BLOCKED}"),
     )
 
 

@@ -48,6 +48,7 @@ from robots import model as rm
 from robots.kinematics import fk, wrist_turned
 from robots.robot import Robot
 from robots.snapshot import MotionState, Snapshot
+from skills.contact import estimate_contact, pad_motion
 from skills.grasp_plan import reference_q
 from skills.guards import GuardSpec, make_guard
 from skills.hypothesis import Hypothesis
@@ -109,12 +110,19 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         coverage_key: str | None = None,
         hand_off: bool = False,
         first_only: bool = False,
+        contacts_key: str | None = None,
     ) -> None:
         super().__init__(name)
         self.workcell = workcell
         # True: only the first hypothesis on the list is probed; the others stand for obstacles
         # (clear_table pins one object down just before it grasps it).
         self.first_only = first_only
+        # Given: a cane-tip landing stopped by a pad on something becomes a contact there (an
+        # object no sweep felt), and a hypothesis not found after a landing was stopped so is
+        # left to be clustered again, not rejected (three_objects seed 20: three landings for a can
+        # came down on an unfound box's top, and the can was dropped as not there).
+        self._contacts_key = contacts_key
+        self._landings_stopped = 0
         # True: what comes next takes the arm on from the last straddle (clear_table grasps that
         # object from there): no rise at the end.
         self.hand_off = hand_off
@@ -124,6 +132,8 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         self._coverage_key = coverage_key
         if coverage_key is not None:
             self.bb.register_key("coverage", Access.READ, remap_to=coverage_key)
+        if contacts_key is not None:
+            self.bb.register_key("contacts", Access.WRITE, remap_to=contacts_key)
         self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
         self.bb.register_key("touches", Access.WRITE, remap_to=touches_key)
         self.bb.register_key("rejected", Access.WRITE, remap_to=rejected_key)
@@ -196,9 +206,12 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
             self._hypothesis_start = self._robot.time
             self._sync_obstacles()
             self._last_one = not names
+            self._landings_stopped = 0
             found = yield from self._localize(current)
             hypotheses = [h for h in self._hypotheses() if h.name != name]
-            if found is None:
+            if found is None and self._blocked():
+                hypotheses.append(current)  # something unfound stood in the way: cluster it again
+            elif found is None:
                 self.bb.rejected = [*self.bb.rejected, current.name]
             elif found.localized and self._duplicate(found.position, 0.0):
                 pass  # the probes met an object localized already (in front of this one): not this one
@@ -209,6 +222,29 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
             self._sync_obstacles()
         if not self.hand_off:
             yield from self._rise_clear()
+
+    def _blocked(self) -> bool:
+        """Whether a cane-tip landing for the hypothesis just tried came down on something
+        (recorded as a contact): what stood in the way may be why it was not found."""
+        return self._contacts_key is not None and self._landings_stopped > 0
+
+    def _note_landing_stop(self, q_from: np.ndarray) -> None:
+        """A cane-tip landing stopped by pads on something: each pad's touch becomes a contact."""
+        assert self._robot is not None and self._result is not None
+        if self._contacts_key is None or not self._result.reason.startswith("pad "):
+            return
+        self._landings_stopped += 1
+        q_stop = self._robot_q()
+        qd = q_stop - np.asarray(q_from, dtype=float)
+        base = self._base()
+        touched = [int(part.split(" ")[0]) for part in self._result.reason[4:].split(",")]
+        contacts = list(self.bb.get("contacts") or []) if self.bb.exists("contacts") else []
+        for pad in touched:
+            motion = pad_motion(pad, q_stop, qd, base)
+            contacts.append(
+                estimate_contact(pad, self._result.snap.time, q_stop, motion, base, "lower", "tip", qd)
+            )
+        self.bb.contacts = contacts
 
     def _duplicate(self, position: tuple[float, float], margin: float) -> bool:
         """Whether a position lies within the outline of an object localized already."""

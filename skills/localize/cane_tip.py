@@ -246,9 +246,11 @@ class CaneTipProbes:
         speed = self.params.lower_speed_m_s
         if self._free_under(shape, pan) and self._crowding([low], exclude="") <= 0.0:
             speed = self.params.free_lower_speed_m_s
-        yield _Move("lower", np.array([self._robot_q(), low]), speed, guard, tool=False)
+        start = self._robot_q()
+        yield _Move("lower", np.array([start, low]), speed, guard, tool=False)
         assert self._result is not None
         if self._result.touched:
+            self._note_landing_stop(start)
             yield from self._tip_rise(pan)
             return False
         return True

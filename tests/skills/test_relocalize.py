@@ -120,3 +120,70 @@ def test_an_estimate_far_from_where_the_object_was_found_is_not_believed():
     assert node.status == Status.SUCCESS
     assert [h.name for h in probe] == ["h0"]  # h1 is in the bin already
     assert probe[0].position == (0.7, 0.1) and not probe[0].localized
+
+
+@pytest.mark.parametrize("with_contacts", [True, False])
+def test_a_landing_stopped_on_an_unfound_object_is_a_contact_and_the_hypothesis_waits(
+    tmp_path, with_contacts: bool
+) -> None:
+    """Three_objects seed 20: the cane tip's landings for a can came down on the top of a box
+    no sweep had felt (pad 8), and the can was dropped as not there. With the look's contacts
+    given, each such stop is a contact where the box stands, and the can's hypothesis stays
+    to be clustered again (not rejected); without them, it is rejected as before."""
+    from skills.relocalize import BLOCKED, FOUND_IT, NOT_FOUND
+
+    can = "{name: can, shape: cylinder, radius: 0.03, height: 0.25, mass: 0.1}"
+    box = "{name: box, shape: box, size: [0.06, 0.06, 0.18], mass: 0.25}"
+    scn = scenario(tmp_path, [can, box], region=(0.6, 0.95, -0.3, 0.3), budget=120)
+    episode = started(scn)
+    try:
+        c = episode.client
+        placed = {"can": (0.9423, 0.0029, 0.0), "box": (0.7577, 0.1112, math.radians(-108.1))}
+        for thing in episode.judge.world.objects:  # set up from the truth (tests may)
+            x, y, yaw = placed[thing.name]
+            z = c.getBasePositionAndOrientation(thing.body)[0][2]
+            c.resetBasePositionAndOrientation(thing.body, (x, y, z), c.getQuaternionFromEuler((0, 0, yaw)))
+        # The hypothesis the seed's sweep left for the can (one contact, from pad 6).
+        h = Hypothesis(
+            "h1",
+            (0.9135, 0.0130),
+            (0.060, 0.055),
+            -3.029,
+            None,
+            0.046,
+            0.18,
+            1,
+            (0.075, 0.046),
+            (-0.9937, -0.1125),
+        )
+        keys = {**KEYS, "contacts_key": "/t/contacts"} if with_contacts else KEYS
+        root = py_trees.composites.Sequence(
+            "First",
+            memory=True,
+            children=[
+                CalibrateSkin(),
+                Put(KEYS["target_key"], ObjectEstimate("h1", h.position, h.size, h.yaw, 0.3)),
+                Put(KEYS["hypotheses_key"], [h]),
+                Put(KEYS["results_key"], []),
+                Put("/t/contacts", []),
+                relocalize_subtree(workcell(scn), LocalizeParams(), keys, first=True),
+            ],
+        )
+        with_tree(episode, root)
+        assert run_until_done(episode, 120) == Status.FAILURE
+        storage = py_trees.blackboard.Blackboard.storage
+        (adopt,) = [b for b in root.iterate() if b.name == FOUND_IT]
+        if not with_contacts:
+            assert adopt.feedback_message == NOT_FOUND
+            assert storage[KEYS["rejected_key"]] == ["h1"] and storage[KEYS["hypotheses_key"]] == []
+            return
+        assert adopt.feedback_message == BLOCKED
+        (kept,) = storage[KEYS["hypotheses_key"]]
+        assert kept.name == "h1" and not kept.localized and storage[KEYS["rejected_key"]] == []
+        landed = [x for x in storage["/t/contacts"] if x.source == "lower"]
+        assert landed, storage["/t/contacts"]
+        nearest = min(np.hypot(*(x.candidate_points()[:, :2] - placed["box"][:2]).T).min() for x in landed)
+        assert nearest < 0.05  # where the box stands (its half-diagonal is 4.2 cm)
+    finally:
+        episode.client.disconnect()
+        py_trees.blackboard.Blackboard.clear()

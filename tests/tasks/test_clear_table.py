@@ -187,7 +187,7 @@ def test_the_clearing_passes_over_what_an_object_taken_explains_and_drops_what_w
         "/t/results",
         (0.0, 0.0),
         pending=True,
-        not_found=f"{FOUND_IT}: {NOT_FOUND}",
+        not_found=(f"{FOUND_IT}: {NOT_FOUND}",),
     )
     assert _tick_until_done(each) == Status.SUCCESS
     assert child.seen == ["h0", "h2"]

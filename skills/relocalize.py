@@ -27,7 +27,7 @@ from py_trees.common import Access, Status
 from skills.grasp_plan import as_estimate
 from skills.hypothesis import Hypothesis
 from skills.localize import LocalizeHypotheses, LocalizeParams
-from skills.localize.outline import _inside
+from skills.localize.outline import explained_at
 from skills.workcell import Workcell
 
 GONE = "nothing there any more"
@@ -118,12 +118,7 @@ class AdoptRelocalized(_Keys):
                 h
                 for h in self.bb.get("hypotheses") or []
                 if h.name != target.name
-                and not (
-                    found
-                    and found.explains
-                    and not h.localized
-                    and _inside(h.position, found, self.duplicate_m)
-                )
+                and not (found and not h.localized and explained_at(h.position, [found], self.duplicate_m))
             ]
             # Not localized but kept: the probes were stopped by something else (`BLOCKED`).
             self.bb.hypotheses = sorted([*others, found] if found else others, key=lambda h: h.name)
@@ -168,6 +163,12 @@ def relocalize_subtree(
         children=[
             PrepareRelocalize("Target To Probe", keys, first),
             localize,
-            AdoptRelocalized(FOUND_IT if first else WHERE_IT_STANDS, keys, workcell.max_object_height, first),
+            AdoptRelocalized(
+                FOUND_IT if first else WHERE_IT_STANDS,
+                keys,
+                workcell.max_object_height,
+                first,
+                params.duplicate_m,
+            ),
         ],
     )

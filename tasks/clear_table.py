@@ -31,7 +31,7 @@ from skills.calibrate import CalibrateSkin
 from skills.grasp import GraspLog, LetGo, grasp_sequence
 from skills.grasp_plan import GraspParams, ObjectEstimate, as_estimate
 from skills.localize import LocalizeParams
-from skills.localize.outline import _inside
+from skills.localize.outline import explained_at
 from skills.place import PlaceParams, place_sequence
 from skills.relocalize import BLOCKED, FOUND_IT, NOT_FOUND, WHERE_IT_STANDS, relocalize_subtree
 from skills.sim_timeout import SimTimeout
@@ -275,8 +275,7 @@ class ForEachObject(MaybeDecorator):
         hypotheses = self._hypotheses()
         if all(h.name != target.name for h in hypotheses):
             return True
-        xy = target.center_xy
-        return any(getattr(h, "explains", False) and _inside(xy, h, self.duplicate_m) for h in hypotheses)
+        return explained_at(target.center_xy, hypotheses, self.duplicate_m)
 
     def _mark_sure(self, name: str) -> None:
         self.bb.hypotheses = [

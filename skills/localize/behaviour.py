@@ -58,7 +58,8 @@ from skills.localize.from_above import FromAbove
 from skills.localize.outline import (
     _centre_from,
     _doubt_across,
-    _inside,
+    _pads_in,
+    explained_at,
 )
 from skills.localize.params import LocalizeParams
 from skills.localize.steps import (
@@ -231,13 +232,13 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
     def _note_landing_stop(self, q_from: np.ndarray) -> None:
         """A cane-tip landing stopped by pads on something: each pad's touch becomes a contact."""
         assert self._robot is not None and self._result is not None
-        if self._contacts_key is None or not self._result.reason.startswith("pad "):
+        touched = _pads_in(self._result.reason)
+        if self._contacts_key is None or not touched:
             return
         self._landings_stopped += 1
         q_stop = self._robot_q()
         qd = q_stop - np.asarray(q_from, dtype=float)
         base = self._base()
-        touched = [int(part.split(" ")[0]) for part in self._result.reason[4:].split(",")]
         contacts = list(self.bb.get("contacts") or []) if self.bb.exists("contacts") else []
         for pad in touched:
             motion = pad_motion(pad, q_stop, qd, base)
@@ -248,7 +249,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
 
     def _duplicate(self, position: tuple[float, float], margin: float) -> bool:
         """Whether a position lies within the outline of an object localized already."""
-        return any(_inside(position, h, margin) for h in self._hypotheses() if h.explains)
+        return explained_at(position, self._hypotheses(), margin)
 
     def _over_budget(self) -> bool:
         assert self._robot is not None

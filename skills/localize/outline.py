@@ -81,6 +81,12 @@ def _doubt_across(h: Hypothesis, v: np.ndarray) -> float:
     return math.hypot(major * h.uncertainty[0], minor * h.uncertainty[1])
 
 
+def explained_at(point: tuple[float, float], hypotheses: list, margin: float) -> bool:
+    """Whether a point lies within the outline (grown by margin) of a hypothesis localized
+    surely enough to explain what was felt near it: that object, not another."""
+    return any(getattr(h, "explains", False) and _inside(point, h, margin) for h in hypotheses)
+
+
 def _inside(point: tuple[float, float], h: Hypothesis, margin: float) -> bool:
     """Whether a point lies within h's footprint grown by margin."""
     c, s = math.cos(h.yaw), math.sin(h.yaw)

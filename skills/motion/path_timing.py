@@ -110,8 +110,8 @@ def _fastest_profile(
 
     A joint's acceleration is q'' v^2 on the path's bends plus q' s'' on the ramps: what the
     cruise speed leaves of each joint's limit the ramps may take. Split half and half, a
-    35 cm retreat out of the bin (its shoulder's bend the limit) cruised at a third of what
-    its ramps allowed and ramped for 1.2 s: 1.85 s in all, 1.1 s now.
+    retreat out of the bin (its shoulder's bend the limit) cruised at a third of what its
+    ramps allowed, and spent most of its time ramping.
     """
 
     def timed(v: float) -> tuple[float, float, float] | None:

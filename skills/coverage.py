@@ -22,12 +22,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from skills.sweep_plan import (
+    LANDING_REACH_M,
     ArmShape,
     SweepParams,
     footprint,
     heading,
     object_reach,
     pad_samples,
+    pan_for,
     pose_footprint,
 )
 from skills.workcell import Workcell
@@ -35,6 +37,7 @@ from skills.workcell import Workcell
 FREE_MARGIN_M = 0.015  # stopping overshoot and pad compression: a touched object's centre may be this near
 PASS_OVERHEAD_S = 5.0  # a pass's move over, landing and rise, about
 SPLIT_RAD = 0.12  # unexplored cells further apart than this in angle get separate passes
+MIN_FREE_STRETCH_RAD = math.radians(4.0)  # a shorter stretch over free ground is not worth a stop and start
 
 
 @dataclass(frozen=True)
@@ -377,6 +380,21 @@ class CoverageMap:
         along, across = np.abs(dx * c + dy * s), np.abs(-dx * s + dy * c)
         self.explained |= (along <= size[0] / 2 + grow) & (across <= size[1] / 2 + grow)
 
+    def mark_taken(self, position: tuple[float, float], size: tuple[float, float], yaw: float) -> int:
+        """The ground an object stood on before the robot carried it away: no other object's centre.
+
+        Another object stands at least its own half-width (the size class's smallest) off this
+        one's outline, less the stopping margin the outline may be off by: within that, the
+        cells are covered and free, as if a pad had passed over them. The newly covered.
+        """
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx, dy = self.x - position[0], self.y - position[1]
+        along, across = np.abs(dx * c + dy * s), np.abs(-dx * s + dy * c)
+        grow = max(0.0, self.params.object_min_half_width - FREE_MARGIN_M)
+        hit = (along <= size[0] / 2 + grow) & (across <= size[1] / 2 + grow)
+        self._mark(hit, strict=True)
+        return self._mark(hit, strict=False)
+
     # -- what is left ----------------------------------------------------------------------------
     @property
     def unexplored(self) -> np.ndarray:
@@ -405,29 +423,7 @@ class CoverageMap:
         best: PassPlan | None = None
         best_score = -math.inf
         for shape in shapes:
-            tried = self.tried.setdefault(shape.name, np.zeros(len(self.r), dtype=bool))
-            ok, half = self._reach(shape)
-            reachable = ok.any(axis=1)
-            todo = np.flatnonzero(self.unexplored & reachable & ~tried & (True if among is None else among))
-            if len(todo) < self.params.min_unexplored_cells:
-                continue
-            fp = self._footprint(shape)
-            # The heading that puts the cell under the middle of the discs that reach its radius.
-            weights = ok[todo].astype(float)
-            offset = (weights * fp.phi[None, :]).sum(axis=1) / weights.sum(axis=1)
-            needed = self.phi[todo] - offset
-            order = np.argsort(needed)
-            groups = np.split(order, np.flatnonzero(np.diff(needed[order]) > SPLIT_RAD) + 1)
-            for group in groups:
-                if len(group) < self.params.min_unexplored_cells:
-                    continue
-                cells = todo[group]
-                margin = math.radians(self.params.margin_deg) + float(np.max(half[cells][ok[cells]]))
-                a, b = float(needed[group].min()) - margin, float(needed[group].max()) + margin
-                if abs(arm_heading - b) < abs(arm_heading - a):
-                    a, b = b, a
-                plan = PassPlan(shape, a, b, cells, needed[group])
-                score = plan.n_cells / self._pass_seconds(plan, fp) if by_rate else plan.n_cells
+            for score, plan in self._shape_plans(shape, arm_heading, by_rate, tallest, among):
                 if score > best_score:
                     best, best_score = plan, score
         if best is not None and tallest is not None and best.shape.kind == "tip":
@@ -438,6 +434,57 @@ class CoverageMap:
                 if first is not None:
                     return first
         return best
+
+    def _shape_plans(
+        self,
+        shape: ArmShape,
+        arm_heading: float,
+        by_rate: bool,
+        tallest: float | None,
+        among: np.ndarray | None,
+    ) -> list[tuple[float, PassPlan]]:
+        """One shape's passes over the unexplored stretches it can still try, each with its score
+        (`next_pass`): cells, or cells per second by rate."""
+        tried = self.tried.setdefault(shape.name, np.zeros(len(self.r), dtype=bool))
+        ok, half = self._reach(shape)
+        reachable = ok.any(axis=1)
+        todo = np.flatnonzero(self.unexplored & reachable & ~tried & (True if among is None else among))
+        if len(todo) < self.params.min_unexplored_cells:
+            return []
+        fp = self._footprint(shape)
+        # The heading that puts the cell under the middle of the discs that reach its radius.
+        weights = ok[todo].astype(float)
+        offset = (weights * fp.phi[None, :]).sum(axis=1) / weights.sum(axis=1)
+        needed = self.phi[todo] - offset
+        order = np.argsort(needed)
+        groups = np.split(order, np.flatnonzero(np.diff(needed[order]) > SPLIT_RAD) + 1)
+        groups = [g for g in groups if len(g) >= self.params.min_unexplored_cells]
+
+        def plan_over(group: np.ndarray) -> PassPlan:
+            cells = todo[group]
+            margin = math.radians(self.params.margin_deg) + float(np.max(half[cells][ok[cells]]))
+            a, b = float(needed[group].min()) - margin, float(needed[group].max()) + margin
+            if abs(arm_heading - b) < abs(arm_heading - a):
+                a, b = b, a
+            return PassPlan(shape, a, b, cells, needed[group])
+
+        if not by_rate:
+            return [(float(len(g)), plan_over(g)) for g in groups]
+        # Neighbouring stretches are one pass where sweeping on between them (briskly over free
+        # ground) costs less than another pass's landing and rise.
+        runs: list[tuple[np.ndarray, PassPlan, float]] = []
+        for group in groups:
+            plan = plan_over(group)
+            seconds = self._pass_seconds(plan, fp, tallest)
+            if runs:
+                run, _, run_s = runs[-1]
+                joined = plan_over(np.concatenate([run, group]))
+                joined_s = self._pass_seconds(joined, fp, tallest)
+                if joined_s < run_s + seconds:
+                    runs[-1] = (np.concatenate([run, group]), joined, joined_s)
+                    continue
+            runs.append((group, plan, seconds))
+        return [(plan.n_cells / seconds, plan) for _, plan, seconds in runs]
 
     def beneath_raised(self, plan: PassPlan, tallest: float) -> np.ndarray:
         """Unexplored cells (a mask) where an object of the size class would meet the pass's
@@ -455,12 +502,27 @@ class CoverageMap:
         out[cells] = self._swept(raised, cells, plan.heading_from, plan.heading_to)
         return out
 
-    def _pass_seconds(self, plan: PassPlan, fp) -> float:
-        """About how long a pass takes: its landing and rise, and its outermost pad's way."""
-        outer = float(np.max(fp.rho + fp.width)) if len(fp.rho) else 1.0
-        outer = min(outer, self.reach)  # no pad beyond it sets the pace (`skills.sweep.speed_scale`)
-        sweep = abs(plan.heading_to - plan.heading_from) * outer / self.params.speed_m_s
+    def _pass_seconds(self, plan: PassPlan, fp, tallest: float | None = None) -> float:
+        """About how long a pass takes: its landing and rise, and its outermost pad's way (with
+        `tallest`, the size class's tallest top: briskly where the ground under it is free)."""
+        p, outer = self.params, self._outer(fp)
+        a, b = plan.heading_from, plan.heading_to
+        if tallest is None:
+            return PASS_OVERHEAD_S + abs(b - a) * outer / p.speed_m_s
+        stretches = self.free_stretches(
+            plan.shape, pan_for(a), pan_for(b), tallest, LANDING_REACH_M + FREE_MARGIN_M, MIN_FREE_STRETCH_RAD
+        )
+        sweep, start = 0.0, pan_for(a)
+        for end, free in stretches:
+            sweep += abs(end - start) * outer / (p.free_speed_m_s if free else p.speed_m_s)
+            start = end
         return PASS_OVERHEAD_S + sweep
+
+    def _outer(self, fp) -> float:
+        """The radius whose pad sets a pass's pace: its outermost, or the region's farthest point
+        if nearer (no pad beyond it sets the pace, `skills.sweep.speed_scale`)."""
+        outer = float(np.max(fp.rho + fp.width)) if len(fp.rho) else 1.0
+        return min(outer, self.reach)
 
     def mark_tried(self, plan: PassPlan) -> None:
         self.tried.setdefault(plan.shape.name, np.zeros(len(self.r), dtype=bool))[plan.cells] = True

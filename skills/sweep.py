@@ -35,7 +35,7 @@ from robots.frames import pad_poses
 from robots.robot import Robot
 from robots.snapshot import MotionState
 from skills.contact import Contact, estimate_contact, pad_motion
-from skills.coverage import FREE_MARGIN_M, CoverageMap
+from skills.coverage import FREE_MARGIN_M, MIN_FREE_STRETCH_RAD, CoverageMap
 from skills.guards import GuardSpec, make_guard
 from skills.motion.timing import JointTrajectory, time_path
 from skills.move import motion_kind, still_moving
@@ -60,7 +60,6 @@ RAMP_SCALE = 0.5  # slow moves still accelerate at half the arm's limits
 STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straight up
 BACK_OFF_RAD = math.radians(40.0)  # a pass may back away this far from its stretch to land
 FREE_SEEK_RAD = math.radians(12.0)  # a pass may start this much further out to land quickly
-MIN_FREE_STRETCH_RAD = math.radians(4.0)  # a shorter stretch over free ground is not worth a stop and start
 
 Step = tuple[str, np.ndarray, float, bool]  # (what, joint target, speed scale, guarded)
 
@@ -256,23 +255,26 @@ class SweepTable(py_trees.behaviour.Behaviour):
         for k, (shape, a, b) in enumerate(passes):
             self._label = f"cane {k}"
             yield from self._pass(shape, a, b, outside_ends=True)
-        shapes = tip_shapes(p)
-        if self.phase == "gaps":
-            # Nothing found stands on the table any more: the cane itself may sweep the gaps
-            # it left, every reach in one pass, where tips would take one pass per reach.
-            shapes = [arc.shape for arc in plan_arcs(self.workcell, p)] + shapes
+        tips = tip_shapes(p)
+        # Nothing found stands on the table any more: the cane itself sweeps the gaps it left,
+        # every reach in one pass, and the tips take only what it cannot. Tips first by their
+        # rate took one pass per reach: three_objects seed 34's shadows took 4 passes and 47 s,
+        # the cane's one pass over them all 21 s.
+        canes = [arc.shape for arc in plan_arcs(self.workcell, p)] if self.phase == "gaps" else []
         assert self.coverage is not None
         # A plan whose every stretch is too short or unsafe costs nothing: only the passes swept count.
         swept = 0
         for k in range(PLANS_PER_PASS * p.max_tip_passes if self.phase != "cane" else 0):
             if swept >= p.max_tip_passes:
                 break
-            plan = self.coverage.next_pass(
-                shapes,
-                heading(float(self._robot_q()[0])),
-                by_rate=self.phase == "gaps",
-                tallest=self._tallest,
-            )
+            plan = None
+            for shapes in (canes, tips):
+                plan = plan or self.coverage.next_pass(
+                    shapes,
+                    heading(float(self._robot_q()[0])),
+                    by_rate=self.phase == "gaps",
+                    tallest=self._tallest,
+                )
             if plan is None:
                 break
             self.coverage.mark_tried(plan)

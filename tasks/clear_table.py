@@ -226,6 +226,7 @@ class ForEachObject(MaybeDecorator):
         append: bool = False,
         duplicate_m: float = 0.02,
         not_found: tuple[str, ...] = (),
+        coverage_key: str | None = None,
     ) -> None:
         super().__init__(name=name, child=child)
         self.pending = pending
@@ -239,6 +240,9 @@ class ForEachObject(MaybeDecorator):
         self.bb.register_key("hypotheses", Access.WRITE, remap_to=hypotheses_key)
         self.bb.register_key("target", Access.WRITE, remap_to=target_key)
         self.bb.register_key("results", Access.WRITE, remap_to=results_key)
+        self._coverage_key = coverage_key
+        if coverage_key is not None:
+            self.bb.register_key("coverage", Access.WRITE, remap_to=coverage_key)
         self._queue: list[ObjectEstimate] = []
         self._has_target = False
         self._robot = None
@@ -277,11 +281,18 @@ class ForEachObject(MaybeDecorator):
             return True
         return explained_at(target.center_xy, hypotheses, self.duplicate_m)
 
-    def _mark_sure(self, name: str) -> None:
+    def _taken(self, name: str) -> None:
+        """The object was held and carried away: its outline is sure, and the ground it stood on
+        holds nothing now (the later looks' sweeps and landings pass there briskly)."""
+        hypotheses = self._hypotheses()
         self.bb.hypotheses = [
             h.with_(confidence=max(h.confidence, 1.0)) if h.name == name and h.localized else h
-            for h in self._hypotheses()
+            for h in hypotheses
         ]
+        coverage = self.bb.get("coverage") if self._coverage_key and self.bb.exists("coverage") else None
+        for h in hypotheses:
+            if coverage is not None and h.name == name and h.localized:
+                coverage.mark_taken(h.position, h.size, h.yaw)
 
     def runs_child(self) -> bool:
         return self._has_target
@@ -306,7 +317,7 @@ class ForEachObject(MaybeDecorator):
             now = self._robot.time if self._robot is not None else 0.0
             dropped = len(reasons) == 1 and reasons[0] in self.not_found
             if status == Status.SUCCESS and self.pending:
-                self._mark_sure(target.name)
+                self._taken(target.name)
             self.bb.results = (
                 self.bb.results
                 if dropped
@@ -462,6 +473,7 @@ def clearing(
         append=again,
         duplicate_m=localize.duplicate_m,
         not_found=(f"{FOUND_IT}: {NOT_FOUND}", f"{FOUND_IT}: {BLOCKED}"),
+        coverage_key=keys["coverage_key"],
     )
 
 

@@ -252,6 +252,46 @@ def test_gaps_at_every_reach_take_one_cane_pass_a_gap_at_one_reach_a_tip():
     assert cov.next_pass(shapes, 0.0, by_rate=True).shape.kind == "tip"
 
 
+def test_shadows_apart_are_one_pass_where_sweeping_on_between_them_costs_less_than_a_landing():
+    """Two shadows 1.1 rad apart beyond 0.75 m (where the cane's forearm meets them at one
+    heading; each pass sweeps 0.3 rad more, for its discs' width and margins): over free
+    ground between them the cane sweeps on briskly (about 2 s) rather than rise and land again
+    (5 s); over ground it must sweep gently (objects' cells, explained but not free: about
+    6 s) it takes two passes."""
+    wc = workcell(scenario_stub())
+    cov = CoverageMap(wc, SweepParams())
+    cane = ArmShape("cane", 0.105, 0.095)
+    tallest = wc.max_object_height + TOP_BRUSH_M
+    cov.covered[:] = True
+    shadows = ((np.abs(cov.phi + 0.55) < 0.04) | (np.abs(cov.phi - 0.55) < 0.04)) & (cov.r > 0.75)
+    cov.covered[shadows] = False
+    joined = cov.next_pass([cane], 0.0, by_rate=True, tallest=tallest)
+    assert joined.n_cells == int(shadows.sum())
+    between = np.abs(cov.phi) < 0.45
+    cov.covered[between] = False
+    cov.explained[between] = True
+    apart = cov.next_pass([cane], 0.0, by_rate=True, tallest=tallest)
+    assert 0 < apart.n_cells < int(shadows.sum())
+    assert np.all(np.sign(cov.phi[apart.cells]) == np.sign(cov.phi[apart.cells[0]]))  # one shadow
+
+
+def test_the_ground_an_object_stood_on_is_free_once_it_is_carried_away():
+    """No other object's centre lies within its outline grown by the smallest half-width less
+    the margin the outline may be off by (5 mm): those cells are covered and free, no more."""
+    wc = workcell(scenario_stub())
+    cov = CoverageMap(wc, SweepParams())
+    yaw = 0.4
+    cov.mark_taken((0.7, 0.1), (0.06, 0.08), yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
+    along = np.abs((cov.x - 0.7) * c + (cov.y - 0.1) * s)
+    across = np.abs(-(cov.x - 0.7) * s + (cov.y - 0.1) * c)
+    inside = (along <= 0.035 - 1e-9) & (across <= 0.045 - 1e-9)
+    outside = (along > 0.035 + 1e-9) | (across > 0.045 + 1e-9)
+    assert inside.sum() > 20
+    assert cov.covered[inside].all() and cov.free[inside].all()
+    assert not cov.covered[outside].any() and not cov.free[outside].any()
+
+
 def test_a_tip_shape_puts_the_wrist_where_asked_elbow_up_and_the_tool_up():
     from robots.frames import link_poses
 
@@ -334,6 +374,31 @@ def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_pat
         _sweeps_and_feels_unmoved(
             episode, [Put("/t/coverage", coverage), Put("/t/known", known), sweep], centre, 0.035
         )
+    finally:
+        episode.client.disconnect()
+
+
+def test_a_later_look_sweeps_its_gaps_with_the_cane_even_a_gap_a_tip_would_sweep_quicker(tmp_path):
+    """Once the objects found are gone, the cane sweeps every reach of the gaps left in one pass.
+    Chosen by rate, a tip takes a gap at its own reach (here, around a can) and a pass per
+    reach (three_objects seed 34: four passes, 47 s; the cane's one, 21 s). The cane feels
+    the can without moving it."""
+    scn = scenario(tmp_path, [CAN], region=(0.6, 0.9, -0.15, 0.15), budget=60)
+    episode = started(scn)
+    try:
+        centre, r, phi, params, wc, coverage = _first_object_in_explored_map(episode, scn)
+        coverage.covered[(np.abs(coverage.phi - phi) < math.radians(8)) & (np.abs(coverage.r - r) < 0.05)] = (
+            False
+        )
+        (cane,) = [arc.shape for arc in plan_arcs(wc, params)]
+        tallest = wc.max_object_height + TOP_BRUSH_M
+        assert (
+            coverage.next_pass([cane, *tip_shapes(params)], 0.0, by_rate=True, tallest=tallest).shape.kind
+            == "tip"
+        )
+        sweep = SweepTable("Gaps", wc, params, "/t/contacts", coverage_key="/t/coverage", phase="gaps")
+        _sweeps_and_feels_unmoved(episode, [Put("/t/coverage", coverage), sweep], centre, 0.035)
+        assert {c.shape for c in blackboard("/t/contacts") if c.source == "sweep"} == {cane.name}
     finally:
         episode.client.disconnect()
 

@@ -161,13 +161,18 @@ def test_the_clearing_passes_over_what_an_object_taken_explains_and_drops_what_w
     """Pending hypotheses, nearest the base first: h1, the sweep's second of h0's can, lies
     within its outline once h0 is localized (and binned): passed over; h2's probes found
     nothing there: dropped, no failure; h0, held and binned, is sure now (it explains the
-    contacts near it when they are clustered again)."""
+    contacts near it when they are clustered again), and the ground it stood on is free."""
+    from skills.coverage import CoverageMap
     from skills.hypothesis import Hypothesis
     from skills.relocalize import FOUND_IT, NOT_FOUND
+    from skills.sweep_plan import SweepParams
 
     py_trees.blackboard.Blackboard.clear()
     setup = py_trees.blackboard.Client(name="setup")
     setup.register_key("/t/hypotheses", py_trees.common.Access.WRITE)
+    setup.register_key("/t/coverage", py_trees.common.Access.WRITE)
+    coverage = CoverageMap(workcell(load_scenario(SCENARIO_DIR / "three_objects.yaml")), SweepParams())
+    setup.set("/t/coverage", coverage)
     setup.set(
         "/t/hypotheses",
         [
@@ -188,6 +193,7 @@ def test_the_clearing_passes_over_what_an_object_taken_explains_and_drops_what_w
         (0.0, 0.0),
         pending=True,
         not_found=(f"{FOUND_IT}: {NOT_FOUND}",),
+        coverage_key="/t/coverage",
     )
     assert _tick_until_done(each) == Status.SUCCESS
     assert child.seen == ["h0", "h2"]
@@ -195,6 +201,9 @@ def test_the_clearing_passes_over_what_an_object_taken_explains_and_drops_what_w
     assert [(r["hypothesis"], r["cleared"]) for r in results] == [("h0", True)]
     (h0,) = [h for h in py_trees.blackboard.Blackboard.get("/t/hypotheses") if h.name == "h0"]
     assert h0.explains and h0.confidence == 1.0
+    where = np.hypot(coverage.x - 0.70, coverage.y - 0.0) < 0.03
+    assert where.any() and coverage.covered[where].all() and coverage.free[where].all()
+    assert not coverage.covered[np.hypot(coverage.x - 0.90, coverage.y - 0.40) < 0.05].any()  # h2: not found
     py_trees.blackboard.Blackboard.clear()
 
 

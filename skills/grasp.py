@@ -80,6 +80,9 @@ SLOW_ZONE_M = 0.025  # the last part of a haptic descent, where the gripper body
 SLOW_DESCENT_M_S = 0.008
 TIP_SLOW_ABOVE_M = 0.008  # the slow crossing of the felt top by the fingertips starts this high
 TIP_SLOW_BELOW_M = 0.004  # and ends this far below it (a felt top is known to 1-2 mm)
+FAST_LEAD_M = 0.004  # the haptic close's lead over the fingers where the object is not expected yet
+FAST_STOP_M = 0.008  # ... and, further out, where the fingers close at top speed to (wider than that)
+FAST_CLOSE_M_S = 0.16  # the RG6's top closing speed (width)
 CLOSE_STALL_S = 2.0  # fingers closing no further for this long, without both pads touching, stalled
 # The fingers close slowly (their lead small) only from this much wider than the estimated width.
 CLOSE_SLOW_ABOVE_M = 0.008
@@ -869,8 +872,15 @@ class CloseHaptic(_GraspBehaviour):
                 # Quickly only while wider than where the object is expected to be met; from there
                 # on slowly: one narrower than estimated may be met anywhere below (a glass the
                 # localization thought 1.5 cm wider was met at full speed and broke at 26 N).
-                lead = params.close_lead_m if width < near else 8 * params.close_lead_m
-                self.robot.set_gripper(width - lead, GRIP_FORCE_FLOOR, 0.1)
+                if width < near:
+                    self.robot.set_gripper(width - params.close_lead_m, GRIP_FORCE_FLOOR, 0.1)
+                elif width < near + FAST_STOP_M + 0.002:
+                    self.robot.set_gripper(width - FAST_LEAD_M, GRIP_FORCE_FLOOR, 0.1)
+                else:
+                    # Far from it, straight for FAST_STOP_M short of there at the gripper's top
+                    # speed (the position control slows the fingers into it), then as before.
+                    # From 15 cm open to a 6 cm box's: 0.8 s, against 1.9 s at a 4 mm lead.
+                    self.robot.set_gripper(near + FAST_STOP_M, GRIP_FORCE_FLOOR, FAST_CLOSE_M_S)
             regulator = GripRegulator(
                 self.snap.gripper_width + 0.0002,
                 rest,

@@ -162,8 +162,11 @@ def test_a_recentre_the_other_finger_stopped_is_not_undone(tmp_path: Path) -> No
 
 def test_a_grip_one_pad_presses_far_harder_is_evened_out_by_stepping_towards_it(tmp_path: Path) -> None:
     """A can estimated 4 mm off along the closing axis: the table holds it where the first
-    finger pushed it, 8 N against 2 N, and no width evens that out (seeds 24 and 39)."""
-    out = run_skills(one_object_scenario(tmp_path, CAN), pick(haptic=True), offset_xy=(0.004, 0.0))
+    finger pushed it, 7 N against 3 N, and no width evens that out (seeds 24 and 39's 0.3 kg
+    can, until the fingers closed at top speed to 8 mm short of where they slow down: that
+    one slides into the middle now; a 0.5 kg one is still held)."""
+    heavy = CAN.replace("mass: 0.3", "mass: 0.5")
+    out = run_skills(one_object_scenario(tmp_path, heavy), pick(haptic=True), offset_xy=(0.004, 0.0))
     assert out.status == Status.SUCCESS, out.reason
     balances = [e["forces_n"] for e in out.events if e["event"] == "balance"]
     assert balances and all(abs(a - b) > 3.0 for a, b in balances), balances

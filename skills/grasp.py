@@ -879,7 +879,8 @@ class CloseHaptic(_GraspBehaviour):
                 else:
                     # Far from it, straight for FAST_STOP_M short of there at the gripper's top
                     # speed (the position control slows the fingers into it), then as before.
-                    # From 15 cm open to a 6 cm box's: 0.8 s, against 1.9 s at a 4 mm lead.
+                    # Three_objects seed 8's 6 cm box, from the 15 cm its probes left open: the
+                    # fingers reached the slow zone after 1.9 s at a 4 mm lead, now after 0.8 s.
                     self.robot.set_gripper(near + FAST_STOP_M, GRIP_FORCE_FLOOR, FAST_CLOSE_M_S)
             regulator = GripRegulator(
                 self.snap.gripper_width + 0.0002,

@@ -267,14 +267,10 @@ class SweepTable(py_trees.behaviour.Behaviour):
         for k in range(PLANS_PER_PASS * p.max_tip_passes if self.phase != "cane" else 0):
             if swept >= p.max_tip_passes:
                 break
-            plan = None
-            for shapes in (canes, tips):
-                plan = plan or self.coverage.next_pass(
-                    shapes,
-                    heading(float(self._robot_q()[0])),
-                    by_rate=self.phase == "gaps",
-                    tallest=self._tallest,
-                )
+            here = heading(float(self._robot_q()[0]))
+            by_rate = self.phase == "gaps"
+            plan = self.coverage.next_pass(canes, here, by_rate, self._tallest) if canes else None
+            plan = plan or self.coverage.next_pass(tips, here, by_rate, self._tallest)
             if plan is None:
                 break
             self.coverage.mark_tried(plan)

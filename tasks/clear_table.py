@@ -284,15 +284,16 @@ class ForEachObject(MaybeDecorator):
     def _taken(self, name: str) -> None:
         """The object was held and carried away: its outline is sure, and the ground it stood on
         holds nothing now (the later looks' sweeps and landings pass there briskly)."""
-        hypotheses = self._hypotheses()
+        taken = next((h for h in self._hypotheses() if h.name == name and h.localized), None)
+        if taken is None:
+            return
         self.bb.hypotheses = [
-            h.with_(confidence=max(h.confidence, 1.0)) if h.name == name and h.localized else h
-            for h in hypotheses
+            taken.with_(confidence=max(taken.confidence, 1.0)) if h is taken else h
+            for h in self._hypotheses()
         ]
         coverage = self.bb.get("coverage") if self._coverage_key and self.bb.exists("coverage") else None
-        for h in hypotheses:
-            if coverage is not None and h.name == name and h.localized:
-                coverage.mark_taken(h.position, h.size, h.yaw)
+        if coverage is not None:
+            coverage.mark_taken(taken.position, taken.size, taken.yaw)
 
     def runs_child(self) -> bool:
         return self._has_target

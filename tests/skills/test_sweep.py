@@ -343,6 +343,12 @@ def _first_object_in_explored_map(episode, scn, reaches: tuple[float, ...] | Non
     return centre, r, phi, params, wc, coverage
 
 
+def _shadow_around(coverage: CoverageMap, r: float, phi: float) -> None:
+    """Explored, but for a shadow around an object at radius r and heading phi (8 deg either
+    way, 5 cm nearer and further)."""
+    coverage.covered[(np.abs(coverage.phi - phi) < math.radians(8)) & (np.abs(coverage.r - r) < 0.05)] = False
+
+
 def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_path):
     """Explore seed 149: known objects stood under every landing before a shadow's near end, so
     its pass was dropped and the bottle in it never felt. The pass now starts from the far end."""
@@ -350,10 +356,7 @@ def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_pat
     episode = started(scn)
     try:
         centre, r, phi, params, wc, coverage = _first_object_in_explored_map(episode, scn)
-        # Explored, but for a shadow around the can.
-        coverage.covered[(np.abs(coverage.phi - phi) < math.radians(8)) & (np.abs(coverage.r - r) < 0.05)] = (
-            False
-        )
+        _shadow_around(coverage, r, phi)
         # Known boxes 15 cm further out, all along the side the arm comes from (heading 0): no
         # landing there within 40 degrees keeps its pads clear of them; the pass itself does.
         known = [
@@ -387,9 +390,7 @@ def test_a_later_look_sweeps_its_gaps_with_the_cane_even_a_gap_a_tip_would_sweep
     episode = started(scn)
     try:
         centre, r, phi, params, wc, coverage = _first_object_in_explored_map(episode, scn)
-        coverage.covered[(np.abs(coverage.phi - phi) < math.radians(8)) & (np.abs(coverage.r - r) < 0.05)] = (
-            False
-        )
+        _shadow_around(coverage, r, phi)
         (cane,) = [arc.shape for arc in plan_arcs(wc, params)]
         tallest = wc.max_object_height + TOP_BRUSH_M
         assert (

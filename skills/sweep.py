@@ -37,6 +37,9 @@ from robots.snapshot import MotionState
 from skills.contact import Contact, estimate_contact, pad_motion
 from skills.coverage import FREE_MARGIN_M, MIN_FREE_STRETCH_RAD, CoverageMap
 from skills.guards import GuardSpec, make_guard
+from skills.motion.collision import CollisionModel
+from skills.motion.obstacles import bin_obstacles, standing_room, table_obstacle
+from skills.motion.planner import plan
 from skills.motion.timing import JointTrajectory, time_path
 from skills.move import motion_kind, still_moving
 from skills.sweep_plan import (
@@ -61,7 +64,7 @@ STRAIGHT_UP = (-math.pi / 2, 0.0)  # shoulder, elbow of the arm pointing straigh
 BACK_OFF_RAD = math.radians(40.0)  # a pass may back away this far from its stretch to land
 FREE_SEEK_RAD = math.radians(12.0)  # a pass may start this much further out to land quickly
 
-Step = tuple[str, np.ndarray, float, bool]  # (what, joint target, speed scale, guarded)
+Step = tuple[str, np.ndarray, float, bool]  # (what, joint target or path from here, speed scale, guarded)
 
 
 def _explained_by(h, contact: Contact, margin: float = 0.03) -> bool:
@@ -439,6 +442,20 @@ class SweepTable(py_trees.behaviour.Behaviour):
         """Rise (if low) into the current shape's hover twin, then move over `pan` in the new shape's."""
         p = self.params
         here = self._robot_q()
+        if self._shape is None and self.phase == "gaps":
+            # A later look starts above the bin, where the last place left the gripper pointing
+            # down: planned from there, around the room where objects not found yet may stand,
+            # the arm goes over in one move (three_objects seed 7's final look: 2.9 s, against
+            # 4.0 s up through the arm pointing up and over; straight over, the gripper's flip
+            # would swing it through the forearm).
+            path = self._planned_over(here, self._hover_of(shape).pose(pan))
+            if path is not None:
+                yield f"{self._label}: over", path, p.move_speed_scale, True
+                if not self._touched:
+                    self._shape = shape
+                    return True
+                self._touched = []  # a blip, or something taller than told: the usual way from here
+                here = self._robot_q()
         if self._shape is None:  # from wherever the arm is, through the arm straight up
             # The base keeps its angle on the way up: turning it while the arm is still low
             # (a probe's last pose beside an object) would swing the arm through what stands there.
@@ -525,6 +542,25 @@ class SweepTable(py_trees.behaviour.Behaviour):
     def _hover_of(self, shape: ArmShape) -> ArmShape:
         return _hover(shape, self._hover_height, self._hover_radius)
 
+    def _planned_over(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+        """A joint path from start to goal around the table, the bin and the room where objects
+        not found yet may stand (up to the tallest the size class allows), 1 cm clear; or None."""
+        assert self._robot is not None
+        wc = self.workcell
+        z0 = wc.table_height
+        known = CollisionModel(
+            [
+                table_obstacle(wc.table_center, wc.table_size, z0),
+                *bin_obstacles(wc.bin_position, wc.bin_size, wc.bin_wall, z0),
+                standing_room(wc.region_x, wc.region_y, wc.max_object_height + 0.01, z0),
+            ],
+            clearance=0.01,
+            base_z=z0,
+        )
+        width = self._robot.sense().gripper_width
+        result = plan(known, start, goal, time_budget_s=1.0, seed=0, gripper_width=width)
+        return result.path if result.ok else None
+
     def _clear_between(self, a: np.ndarray, b: np.ndarray) -> bool:
         return all(
             clearance(a + s * (b - a), self._hover_radius)
@@ -573,7 +609,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
             return False
         what, target, scale, guarded = self._current
         robot = self._robot
-        path = np.vstack([robot.commanded_q, target])
+        path = target if np.ndim(target) == 2 else np.vstack([robot.commanded_q, target])
         calibration = self.bb.calibration
         guard = make_guard(self.guard_spec, calibration, robot.sense()) if guarded else None
         self._motion_id = robot.execute(timed(path, scale), guard)
@@ -606,7 +642,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         source = {"lower": "lower", "sweep": "sweep"}.get(what, "transit")
         q_stop = self._robot.commanded_q
         # The direction the pads were moving: towards the step's target from where it started.
-        qd = np.asarray(self._current[1]) - q_stop
+        qd = np.atleast_2d(self._current[1])[-1] - q_stop
         base = _base(self._robot)
         contacts = list(self.bb.contacts)
         shape = self._shape.name if self._shape is not None else ""

@@ -1,6 +1,7 @@
 """The table sweep: it finds what stands in front of the arm, says where it touched, stays gentle."""
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -13,6 +14,8 @@ from skills.calibrate import CalibrateSkin
 from skills.contact import estimate_contact, pad_motion
 from skills.coverage import CoverageMap
 from skills.hypothesis import Hypothesis
+from skills.motion.collision import CollisionModel
+from skills.motion.obstacles import bin_obstacles, standing_room, table_obstacle
 from skills.sweep import SweepTable, _pad_points, speed_scale, timed
 from skills.sweep_plan import (
     LANDING_REACH_M,
@@ -400,6 +403,46 @@ def test_a_later_look_sweeps_its_gaps_with_the_cane_even_a_gap_a_tip_would_sweep
         sweep = SweepTable("Gaps", wc, params, "/t/contacts", coverage_key="/t/coverage", phase="gaps")
         _sweeps_and_feels_unmoved(episode, [Put("/t/coverage", coverage), sweep], centre, 0.035)
         assert {c.shape for c in blackboard("/t/contacts") if c.source == "sweep"} == {cane.name}
+    finally:
+        episode.client.disconnect()
+
+
+ABOVE_THE_BIN_Q = (4.49, -1.29, 1.08, -1.36, -1.57, 2.23)  # gripper down, as a place's retreat leaves it
+
+
+def test_a_later_look_plans_its_way_over_from_above_the_bin_around_where_objects_may_stand(tmp_path):
+    """A later look starts where the last place left the gripper, pointing down above the bin
+    (three_objects seed 7). Straight over to a hover, the gripper's flip would swing it
+    through the forearm; the planned way keeps clear of the table, the bin and the room where
+    objects not found yet may stand, and of the arm itself."""
+    scn = scenario(tmp_path, [CAN], region=(0.6, 0.9, -0.15, 0.15), budget=60)
+    episode = started(scn)
+    try:
+        wc, params = workcell(scn), SweepParams()
+        sweep = SweepTable("Gaps", wc, params, "/t/contacts", phase="gaps")
+        sweep.setup(robot=episode.robot)
+        (cane,) = [arc.shape for arc in plan_arcs(wc, params)]
+        start, goal = np.array(ABOVE_THE_BIN_Q), sweep._hover_of(cane).pose(pan_for(0.0))
+        path = sweep._planned_over(start, goal)
+        assert path is not None and np.allclose(path[0], start) and np.allclose(path[-1], goal)
+        z0 = wc.table_height
+        known = CollisionModel(
+            [
+                table_obstacle(wc.table_center, wc.table_size, z0),
+                *bin_obstacles(wc.bin_position, wc.bin_size, wc.bin_wall, z0),
+                standing_room(wc.region_x, wc.region_y, wc.max_object_height, z0),
+            ],
+            base_z=z0,
+        )
+        dense = np.vstack(
+            [
+                np.linspace(a, b, max(2, math.ceil(float(np.max(np.abs(b - a))) / 0.005) + 1))
+                for a, b in itertools.pairwise(path)
+            ]
+        )
+        assert known.first_invalid(dense) is None
+        collision = known.first_invalid(np.linspace(start, goal, 400))
+        assert collision is not None and "pad_10" in collision[1], collision
     finally:
         episode.client.disconnect()
 

@@ -387,15 +387,23 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
 
     def _planned_move(self, planned: Callable[[], PlanResult], what: str, failure: str) -> Iterator[_Step]:
         """Plan (out of a hypothesis' margin first if the start is in it) and follow the path
-        above everything expected, guarded; whether the arm got there."""
-        result = self._transit(planned)
-        if not result.ok and (yield from self._escape(result.reason)):
+        above everything expected, guarded; whether the arm got there.
+
+        Up there a touch is most often a pad's blip: planned again from where it stopped, once
+        (three_objects seed 52 at 4c268e7: pad 7 at +2.5 Pa stopped the move above a can, which
+        was then grasped from above on its near side alone, pressed at 322 N by a finger coming
+        down onto it, and dropped on the carry). A second touch ends the move."""
+        for attempt in range(2):
             result = self._transit(planned)
-        if not result.ok or result.path is None:
-            self.feedback_message = f"{failure}: {result.reason}"
-            return False
-        guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
-        yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False, paced=True)
+            if not result.ok and (yield from self._escape(result.reason)):
+                result = self._transit(planned)
+            if not result.ok or result.path is None:
+                self.feedback_message = f"{failure}: {result.reason}"
+                return False
+            guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
+            yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False, paced=True)
+            if self._arrived() or attempt == 1:
+                break
         return self._arrived()
 
     def _arrived(self) -> bool:

@@ -450,6 +450,36 @@ def test_a_blip_of_the_grippers_bottom_on_the_way_down_to_a_top_does_not_stop_it
         assert not report["toppled"] and report["max_moved_m"] < 0.01
 
 
+def test_a_blip_that_stops_the_move_above_the_object_is_planned_past(tmp_path):
+    """One sample of forearm pad 7 8 Pa high on the planned move from the cane tip to above the
+    box (three_objects seed 52: +2.5 Pa). Taken for the end of the localization, it left the
+    box pinned down by its near side alone, and the grasp came down onto it from above. The
+    move is planned again from where it stopped, and the box is pinned down as ever."""
+    with _probing(tmp_path, BOX) as (episode, box, centre, localize):
+        skin, real, seen, bumped = episode.robot.skin, episode.robot.skin._sample, [], []
+
+        def sample():
+            reading = real()
+            what = getattr(localize._step, "what", "")
+            seen.append(what)
+            if bumped or what != "over" or "extend" not in seen:
+                return reading
+            bumped.append(episode.robot.time)
+            blip = reading.copy()
+            blip[7] += 8.0
+            blip.setflags(write=False)
+            return blip
+
+        skin._sample = sample
+        assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
+        assert bumped, "the move above the box never ran"
+        (found,) = py_trees.blackboard.Blackboard.storage[KEY]
+        assert found.localized and found.shape == "box" and math.dist(found.position, centre) < 0.01
+        assert found.height == pytest.approx(box.height, abs=0.01)
+        report = episode.judge.evaluate()["objects"][0]
+        assert not report["toppled"] and report["max_moved_m"] < 0.01
+
+
 def test_the_gripper_lands_on_a_glass_top_gently_and_measures_its_height(tmp_path):
     with _probing(tmp_path, GLASS) as (episode, glass, _, localize):
         landed = []

@@ -421,26 +421,34 @@ def test_straddles_where_a_top_was_landed_on_go_towards_a_finger_that_came_down_
     _straddles_find_it(tmp_path, CAN, start, 0.0, "cylinder", follow=False)
 
 
+def _blip_once(episode: Episode, localize: LocalizeHypotheses, pad: int, when) -> list[float]:
+    """One skin sample with `pad` 8 Pa high, the first at which `when` (the localization's
+    steps so far, by name) holds; the list gets the time it happened."""
+    real, steps, bumped = episode.robot.skin._sample, [], []
+
+    def sample():
+        reading = real()
+        steps.append(getattr(localize._step, "what", ""))
+        if bumped or not when(steps):
+            return reading
+        bumped.append(episode.robot.time)
+        blip = reading.copy()
+        blip[pad] += 8.0
+        blip.setflags(write=False)
+        return blip
+
+    episode.robot.skin._sample = sample
+    return bumped
+
+
 def test_a_blip_of_the_grippers_bottom_on_the_way_down_to_a_top_does_not_stop_it(tmp_path):
     """One sample of pad 10 8 Pa high, 10 cm above a box's top, nothing pressing it (explore
     seed 115 had such a +3 Pa blip). Taken for the top, it set the box 31 cm tall and its
     outline 3 cm off. Held still, a top keeps pressing pad 10 and a blip is gone: the way
     down goes on, and the top is the box's own."""
     with _probing(tmp_path, BOX) as (episode, box, centre, localize):
-        skin, real, bumped = episode.robot.skin, episode.robot.skin._sample, []
-
-        def sample():
-            reading = real()
-            step = localize._step  # the slow way down, pad 10 still 10 cm above the box's top
-            if bumped or step is None or getattr(step, "what", "") != "top":
-                return reading
-            bumped.append(episode.robot.time)
-            blip = reading.copy()
-            blip[10] += 8.0
-            blip.setflags(write=False)
-            return blip
-
-        skin._sample = sample
+        # On the slow way down, pad 10 still 10 cm above the box's top.
+        bumped = _blip_once(episode, localize, 10, lambda steps: steps[-1] == "top")
         assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
         assert bumped, "the descent onto the top never ran"
         (found,) = py_trees.blackboard.Blackboard.storage[KEY]
@@ -456,21 +464,7 @@ def test_a_blip_that_stops_the_move_above_the_object_is_planned_past(tmp_path):
     box pinned down by its near side alone, and the grasp came down onto it from above. The
     move is planned again from where it stopped, and the box is pinned down as ever."""
     with _probing(tmp_path, BOX) as (episode, box, centre, localize):
-        skin, real, seen, bumped = episode.robot.skin, episode.robot.skin._sample, [], []
-
-        def sample():
-            reading = real()
-            what = getattr(localize._step, "what", "")
-            seen.append(what)
-            if bumped or what != "over" or "extend" not in seen:
-                return reading
-            bumped.append(episode.robot.time)
-            blip = reading.copy()
-            blip[7] += 8.0
-            blip.setflags(write=False)
-            return blip
-
-        skin._sample = sample
+        bumped = _blip_once(episode, localize, 7, lambda steps: steps[-1] == "over" and "extend" in steps)
         assert run_until_done(episode, 150) == py_trees.common.Status.SUCCESS
         assert bumped, "the move above the box never ran"
         (found,) = py_trees.blackboard.Blackboard.storage[KEY]

@@ -261,7 +261,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         tips = tip_shapes(p)
         # Nothing found stands on the table any more: the cane itself sweeps the gaps it left,
         # every reach in one pass, and the tips take only what it cannot. Tips first by their
-        # rate took one pass per reach: three_objects seed 34's shadows took 4 passes and 47 s,
+        # rate took one pass per reach: three_objects seed 34's shadows took 4 passes and 44 s,
         # the cane's one pass over them all 21 s.
         canes = [arc.shape for arc in plan_arcs(self.workcell, p)] if self.phase == "gaps" else []
         assert self.coverage is not None

@@ -391,8 +391,8 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
 
         Up there a touch is most often a pad's blip: planned again from where it stopped, once
         (three_objects seed 52 at 4c268e7: pad 7 at +2.5 Pa stopped the move above a can, which
-        was then grasped from above on its near side alone, pressed at 322 N by a finger coming
-        down onto it, and dropped on the carry). A second touch ends the move."""
+        was then grasped from above on its near side alone, a finger pad reading 322 N on it,
+        and dropped on the carry). A second touch ends the move."""
         for attempt in range(2):
             result = self._transit(planned)
             if not result.ok and (yield from self._escape(result.reason)):

@@ -387,7 +387,7 @@ def test_a_shadow_pass_whose_near_end_is_blocked_starts_from_its_far_end(tmp_pat
 def test_a_later_look_sweeps_its_gaps_with_the_cane_even_a_gap_a_tip_would_sweep_quicker(tmp_path):
     """Once the objects found are gone, the cane sweeps every reach of the gaps left in one pass.
     Chosen by rate, a tip takes a gap at its own reach (here, around a can) and a pass per
-    reach (three_objects seed 34: four passes, 47 s; the cane's one, 21 s). The cane feels
+    reach (three_objects seed 34: four passes, 44 s; the cane's one, 21 s). The cane feels
     the can without moving it."""
     scn = scenario(tmp_path, [CAN], region=(0.6, 0.9, -0.15, 0.15), budget=60)
     episode = started(scn)

@@ -375,10 +375,7 @@ class CoverageMap:
         self, position: tuple[float, float], size: tuple[float, float], yaw: float, grow: float
     ) -> None:
         """Cells inside a known object's footprint (grown) are its own: nothing else stands there."""
-        c, s = math.cos(yaw), math.sin(yaw)
-        dx, dy = self.x - position[0], self.y - position[1]
-        along, across = np.abs(dx * c + dy * s), np.abs(-dx * s + dy * c)
-        self.explained |= (along <= size[0] / 2 + grow) & (across <= size[1] / 2 + grow)
+        self.explained |= self._within(position, size, yaw, grow)
 
     def mark_taken(self, position: tuple[float, float], size: tuple[float, float], yaw: float) -> int:
         """The ground an object stood on before the robot carried it away: no other object's centre.
@@ -387,13 +384,16 @@ class CoverageMap:
         one's outline, less the stopping margin the outline may be off by: within that, the
         cells are covered and free, as if a pad had passed over them. The newly covered.
         """
+        hit = self._within(position, size, yaw, max(0.0, self.params.object_min_half_width - FREE_MARGIN_M))
+        self._mark(hit, strict=True)
+        return self._mark(hit, strict=False)
+
+    def _within(self, position: tuple[float, float], size: tuple[float, float], yaw: float, grow: float):
+        """The cells (a mask) inside a footprint grown by `grow`."""
         c, s = math.cos(yaw), math.sin(yaw)
         dx, dy = self.x - position[0], self.y - position[1]
         along, across = np.abs(dx * c + dy * s), np.abs(-dx * s + dy * c)
-        grow = max(0.0, self.params.object_min_half_width - FREE_MARGIN_M)
-        hit = (along <= size[0] / 2 + grow) & (across <= size[1] / 2 + grow)
-        self._mark(hit, strict=True)
-        return self._mark(hit, strict=False)
+        return (along <= size[0] / 2 + grow) & (across <= size[1] / 2 + grow)
 
     # -- what is left ----------------------------------------------------------------------------
     @property

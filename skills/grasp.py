@@ -874,7 +874,7 @@ class CloseHaptic(_GraspBehaviour):
                 # localization thought 1.5 cm wider was met at full speed and broke at 26 N).
                 if width < near:
                     self.robot.set_gripper(width - params.close_lead_m, GRIP_FORCE_FLOOR, 0.1)
-                elif width < near + FAST_STOP_M + 0.002:
+                elif width < near + FAST_STOP_M + 0.002:  # the fingers' slow approach to it, its last 2 mm
                     self.robot.set_gripper(width - FAST_LEAD_M, GRIP_FORCE_FLOOR, 0.1)
                 else:
                     # Far from it, straight for FAST_STOP_M short of there at the gripper's top

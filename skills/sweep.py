@@ -37,8 +37,7 @@ from robots.snapshot import MotionState
 from skills.contact import Contact, estimate_contact, pad_motion
 from skills.coverage import FREE_MARGIN_M, MIN_FREE_STRETCH_RAD, CoverageMap
 from skills.guards import GuardSpec, make_guard
-from skills.motion.collision import CollisionModel
-from skills.motion.obstacles import bin_obstacles, standing_room, table_obstacle
+from skills.motion.obstacles import standing_room
 from skills.motion.planner import plan
 from skills.motion.timing import JointTrajectory, time_path
 from skills.move import motion_kind, still_moving
@@ -56,6 +55,7 @@ from skills.sweep_plan import (
     tip_shapes,
 )
 from skills.workcell import Workcell
+from skills.world_model import known_world
 
 PLANS_PER_PASS = 4  # a safety net: tip plans tried per pass swept
 MAX_STEPS = 600  # a safety net: no sweep needs this many motions
@@ -547,15 +547,9 @@ class SweepTable(py_trees.behaviour.Behaviour):
         not found yet may stand (up to the tallest the size class allows), 1 cm clear; or None."""
         assert self._robot is not None
         wc = self.workcell
-        z0 = wc.table_height
-        known = CollisionModel(
-            [
-                table_obstacle(wc.table_center, wc.table_size, z0),
-                *bin_obstacles(wc.bin_position, wc.bin_size, wc.bin_wall, z0),
-                standing_room(wc.region_x, wc.region_y, wc.max_object_height + 0.01, z0),
-            ],
-            clearance=0.01,
-            base_z=z0,
+        known = known_world(wc)
+        known.add_obstacle(
+            standing_room(wc.region_x, wc.region_y, wc.max_object_height + 0.01, wc.table_height)
         )
         width = self._robot.sense().gripper_width
         result = plan(known, start, goal, time_budget_s=1.0, seed=0, gripper_width=width)

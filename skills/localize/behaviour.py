@@ -393,7 +393,7 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
         (three_objects seed 52 at 4c268e7: pad 7 at +2.5 Pa stopped the move above a can, which
         was then grasped from above on its near side alone, a finger pad reading 322 N on it,
         and dropped on the carry). A second touch ends the move."""
-        for attempt in range(2):
+        for _ in range(2):
             result = self._transit(planned)
             if not result.ok and (yield from self._escape(result.reason)):
                 result = self._transit(planned)
@@ -402,9 +402,9 @@ class LocalizeHypotheses(FingerProbes, CaneTipProbes, FromAbove, py_trees.behavi
                 return False
             guard = GuardSpec(ALL_PADS, wrench_force_n=3 * self.params.wrench_force_n)
             yield _Move(what, result.path, self.params.approach_speed_m_s, guard, tool=False, paced=True)
-            if self._arrived() or attempt == 1:
-                break
-        return self._arrived()
+            if self._arrived():
+                return True
+        return False
 
     def _arrived(self) -> bool:
         """Whether the planned move just made got where it was going. A touch on the way (a

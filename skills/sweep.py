@@ -9,6 +9,13 @@ is felt from above, and the landing moves further on), sweeps back to feel the
 object's far side, and goes on. So every object a pass meets is felt from both
 sides.
 
+Without hops (`hop=False`, for a task that looks again once the objects met are
+gone), a pass sweeps from one end until it meets something, then from its other
+end back until it meets something: no slow lowering onto ground no sweep has
+shown free, where a top might be. What lies between is left unexplored for the
+next look, and a later look that met something leaves its other gaps to the next
+one too (they are the shadows of what it met).
+
 Whole-body mode sweeps the cane over the whole region first; what the cane could
 not feel (the shadows behind the objects that stopped it, see
 `skills.coverage`) is then swept with cane-tip passes, the largest unexplored
@@ -182,7 +189,8 @@ class SweepTable(py_trees.behaviour.Behaviour):
 
     Reads: the skin calibration at `calibration_key`.
     Writes: `contacts_key` (list[Contact], appended as they come) and, when given,
-    `coverage_key` (the CoverageMap, updated as the passes go).
+    `coverage_key` (the CoverageMap, updated as the passes go). `hop` False: passes from
+    both ends, no hops (see the module's docstring).
     SUCCESS when the plan is done; FAILURE on a protective stop.
     """
 
@@ -197,9 +205,11 @@ class SweepTable(py_trees.behaviour.Behaviour):
         coverage_key: str | None = None,
         phase: Literal["all", "cane", "tips", "gaps"] = "all",
         hypotheses_key: str | None = None,
+        hop: bool = True,
     ) -> None:
         super().__init__(name)
         self.workcell = workcell
+        self.hop = hop
         self.params = params or SweepParams()
         self.phase = phase
         self.guard_spec = GuardSpec(pads=pads)
@@ -268,7 +278,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         # A plan whose every stretch is too short or unsafe costs nothing: only the passes swept count.
         swept = 0
         for k in range(PLANS_PER_PASS * p.max_tip_passes if self.phase != "cane" else 0):
-            if swept >= p.max_tip_passes:
+            if swept >= p.max_tip_passes or (not self.hop and self._felt()):
                 break
             here = heading(float(self._robot_q()[0]))
             by_rate = self.phase == "gaps"
@@ -305,6 +315,36 @@ class SweepTable(py_trees.behaviour.Behaviour):
         outside_ends: bool = False,
         room: tuple[float, float] | None = None,
     ) -> Iterator[Step]:
+        if room is None:
+            room = (a - math.copysign(BACK_OFF_RAD, b - a), b + math.copysign(BACK_OFF_RAD, b - a))
+        if self.hop:
+            yield from self._hopping_pass(shape, a, b, outside_ends, room)
+        else:
+            yield from self._pass_from_both_ends(shape, a, b, outside_ends, room)
+
+    def _pass_from_both_ends(
+        self, shape: ArmShape, a: float, b: float, outside_ends: bool, room: tuple[float, float]
+    ) -> Iterator[Step]:
+        """Sweep from a until a touch, then from b back until a touch: what lies between is left
+        to a later look, once the objects met are gone (no hop over them, no slow landing on
+        ground no sweep has shown free)."""
+        met = a  # from b the sweep goes back as far as the one from a got
+        for first, limit in ((a, room[0]), (b, room[1])):
+            last = b if first == a else met
+            direction = math.copysign(1.0, last - first)
+            landed = yield from self._land(
+                shape, first, -direction, limit, check=not outside_ends, seek_free=FREE_SEEK_RAD
+            )
+            if landed is None:
+                continue
+            touch = yield from self._sweep_until_touch(shape, last)
+            if touch is None:
+                return  # swept through to the other end
+            met = touch[0]
+
+    def _hopping_pass(
+        self, shape: ArmShape, a: float, b: float, outside_ends: bool, room: tuple[float, float]
+    ) -> Iterator[Step]:
         """Sweep the stretch from pan a to pan b, hopping past every object met and feeling its far side.
 
         A stack of stretches still to sweep: (from, to, whether the arm is already low at from).
@@ -319,8 +359,6 @@ class SweepTable(py_trees.behaviour.Behaviour):
         # Start on free ground: back away from the stretch if known objects lie under the start;
         # where they lie under every start before it, from its other end (seed 149's bottle hid
         # in a sliver whose near end lay behind a box).
-        if room is None:
-            room = (a - math.copysign(BACK_OFF_RAD, b - a), b + math.copysign(BACK_OFF_RAD, b - a))
         for first, last, limit in ((a, b, room[0]), (b, a, room[1])):
             direction = math.copysign(1.0, last - first)
             landed = yield from self._land(
@@ -329,7 +367,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 -direction,
                 limit,
                 check=not outside_ends,
-                seek_free=FREE_SEEK_RAD,
+                seek_free=0.0 if outside_ends else FREE_SEEK_RAD,
             )
             if landed is not None or outside_ends:
                 break
@@ -384,7 +422,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         step = math.radians(2.0)
         occupied = self._occupied()
         tallest = self._tallest
-        if check and seek_free > 0.0:
+        if seek_free > 0.0:
             for k in range(int(min(seek_free, abs(limit - pan)) / step) + 1):
                 candidate = pan + direction * k * step
                 if self.coverage.landing_free(shape, candidate, tallest, LANDING_REACH_M):
@@ -590,6 +628,10 @@ class SweepTable(py_trees.behaviour.Behaviour):
             body = contact.occupied(depth)
             parts.append(np.column_stack([body[:, :2], np.full(len(body), math.inf)]))
         return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    def _felt(self) -> bool:
+        """Whether this sweep has felt anything (not counting a blip above everything)."""
+        return any(c.source != "transit" for c in self.bb.contacts)
 
     def _robot_q(self) -> np.ndarray:
         assert self._robot is not None

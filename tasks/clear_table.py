@@ -370,12 +370,25 @@ def explore_subtree(
     look leaves the shadows behind the objects it found for the later looks ("final",
     "last": each with its own keys), which go on from the coverage map once the objects
     found before are in the bin: cane-tip passes over only what is left unexplored.
+
+    The first and final looks sweep each pass from both ends and do not hop over what they
+    meet (`skills.sweep`): what lies between is the next look's, swept once the objects met
+    are gone, and a hop's slow landing on ground no sweep has shown free is saved (the first
+    look's cane arc in three_objects seed 8: 42 s with hops, 27 s without). The last look
+    hops: nothing looks after it.
     """
     from tasks.explore_table import explore_subtree as issue4_explore
 
     keys = _explore_keys(look, hypotheses_key)
     return issue4_explore(
-        scenario, workcell, hypotheses_key, keys, shadows=False, resume=look != "first", localize=False
+        scenario,
+        workcell,
+        hypotheses_key,
+        keys,
+        shadows=False,
+        resume=look != "first",
+        localize=False,
+        hop=look == "last",
     )
 
 

@@ -138,6 +138,7 @@ def explore_subtree(
     resume: bool = False,
     hand_off: bool = False,
     localize: bool = True,
+    hop: bool = True,
 ) -> py_trees.behaviour.Behaviour:
     """Sweep, cluster and localize: contacts -> localized hypotheses on `hypotheses_key`.
 
@@ -175,6 +176,7 @@ def explore_subtree(
             coverage_key=k["coverage_key"],
             phase=phase,  # type: ignore[arg-type]
             hypotheses_key=k["hypotheses_key"],
+            **({"hop": hop} if kind is SweepTable else {}),
         )
         return PhaseClock(
             name.lower(), SimTimeout(f"{name} Budget", behaviour, budget * share), k["phases_key"]

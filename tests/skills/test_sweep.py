@@ -535,3 +535,56 @@ def test_a_cane_arc_swings_so_that_a_touch_anywhere_in_the_region_is_no_faster_t
     # any other motion keeps every pad below the speed (a lowering may land on a top anywhere)
     low, high = cane.pose(pan_for(0.0)), ArmShape("cane", 0.3, 0.29).pose(pan_for(0.0))
     assert speed_scale(high, low, p.speed_m_s, reach) == speed_scale(high, low, p.speed_m_s)
+
+
+def test_a_pass_that_leaves_what_lies_between_to_a_later_look_feels_each_end_object_from_outside(tmp_path):
+    """Without hops (clear_table's looks: a later one sweeps what lies between once the objects
+    met are gone), the cane sweeps from one end until it meets a can, then from the other end
+    back until it meets the other: each can is felt from its outer side only, where it stands,
+    unmoved, and the ground between them is left unexplored. The arm lands twice, at the ends."""
+    second = CAN.replace("name: can", "name: can2")
+    scn = scenario(tmp_path, [CAN, second], region=(0.7, 0.8, -0.3, 0.3), spacing=0.35, budget=120)
+    episode = started(scn)
+    try:
+        wc = workcell(scn)
+        sweep = SweepTable(
+            "Cane", wc, SweepParams(), "/t/contacts", coverage_key="/t/coverage", phase="cane", hop=False
+        )
+        with_tree(
+            episode, py_trees.composites.Sequence("Both Ends", memory=True, children=[CalibrateSkin(), sweep])
+        )
+        messages = []
+        status = py_trees.common.Status.RUNNING
+        while (
+            status in (py_trees.common.Status.RUNNING, py_trees.common.Status.INVALID)
+            and episode.robot.time < 120
+        ):
+            status = episode.tick()
+            if sweep.feedback_message and (not messages or messages[-1] != sweep.feedback_message):
+                messages.append(sweep.feedback_message)
+        assert status == py_trees.common.Status.SUCCESS
+        assert sum(m.endswith(": lower") for m in messages) == 2, messages
+        felt = [c for c in blackboard("/t/contacts") if c.source == "sweep"]
+        cans = [np.array(o.initial_position[:2]) for o in episode.judge.world.objects]
+        turns = []
+        for centre in cans:
+            mine = [
+                c
+                for c in felt
+                if np.abs(np.linalg.norm(c.candidate_points()[:, :2] - centre, axis=1) - 0.035).min() < 0.01
+            ]
+            assert mine, f"the can at {centre} was not felt"
+            # The base's turn when it touched: the sign of the pad's motion about the base axis.
+            turn = {int(np.sign(np.cross(c.point, c.direction)[2])) for c in mine}
+            assert len(turn) == 1, turn  # from one side only
+            turns.append(turn.pop())
+        assert turns[0] == -turns[1]  # the two cans from opposite sides
+        coverage = sweep.coverage
+        between = 0.5 * (cans[0] + cans[1])
+        between *= np.linalg.norm(cans[0]) / np.linalg.norm(between)  # at the cans' reach
+        k = int(np.argmin(np.hypot(coverage.x - between[0], coverage.y - between[1])))
+        assert not coverage.covered[k]
+        for report in episode.judge.evaluate()["objects"]:
+            assert not report["toppled"] and report["max_moved_m"] < 0.01
+    finally:
+        episode.client.disconnect()

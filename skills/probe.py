@@ -115,6 +115,8 @@ MAX_EVALUATIONS = 100
 # the pads' edges, their faces' supports fitted no rectangle, and it was taken for a 7.4 cm
 # cylinder, then grasped by two corners and dropped.
 PAD_EDGE_M = 0.001
+# A touch read this far or further across the pad lies at its edge: it may lie beyond.
+EDGE_ACROSS_M = TaxelParams().width / 2 - PAD_EDGE_M
 
 
 def fit_footprint(
@@ -297,7 +299,7 @@ class _RectFit:
 
 
 def _at_pad_edge(touch: Touch) -> bool:
-    return touch.across is not None and abs(touch.across) >= TaxelParams().width / 2 - PAD_EDGE_M
+    return touch.across is not None and abs(touch.across) >= EDGE_ACROSS_M
 
 
 def _pad_edges(touches: Sequence[Touch]) -> tuple[np.ndarray, np.ndarray]:

@@ -34,9 +34,11 @@ from skills.localize.steps import (
     _Step,
 )
 from skills.motion.poses import down_pose
-from skills.probe import FootprintFit, Support, Touch, fit_footprint, taxel_offset
+from skills.probe import EDGE_ACROSS_M, FootprintFit, Support, Touch, fit_footprint, taxel_offset
 from skills.probe_guards import window_load
 from skills.top_press import MIN_FORCE_N, pressed_side
+
+EDGE_SHIFT_M = 0.018  # the next straddle this far towards where the taxels felt the pad's edge touched
 
 
 class FingerProbes:
@@ -204,11 +206,14 @@ class FingerProbes:
                 offsets = [t.across for t in found if t.across is not None]
                 if k == 0 and offsets:
                     across = float(np.mean(offsets))
-                    if abs(across) < 0.009 or n_try >= 2:  # the strip runs through it: centred across
+                    if abs(across) < EDGE_ACROSS_M or n_try >= 2:
+                        # The strip runs through it, and the taxels say how far off its middle.
                         centre = centre + across * x_dir
                         break
-                    centre = centre + math.copysign(0.012, across) * x_dir  # off to one side: go there
-                    shifts[n_try + 1 : n_try + 2] = [math.copysign(0.01, across) * x_dir]
+                    # At the pad's edge: the middle lies at least that far off, maybe more. Once
+                    # 1.2 cm there and 1 cm more, the straddles swung from side to side about a can
+                    # 1.2 cm off (three_objects seed 10: three straddles before the turn).
+                    shifts[n_try + 1 : n_try + 2] = [math.copysign(EDGE_SHIFT_M, across) * x_dir]
                 elif found:
                     break
         fit = fit_footprint(touches, tuple(centre), supports)

@@ -421,6 +421,27 @@ def test_straddles_where_a_top_was_landed_on_go_towards_a_finger_that_came_down_
     _straddles_find_it(tmp_path, CAN, start, 0.0, "cylinder", follow=False)
 
 
+def test_a_strip_beside_a_cans_middle_by_a_pads_edge_takes_one_straddle_more(tmp_path, monkeypatch):
+    """Three_objects seed 10: the first straddle's strip ran 1.2 cm beside a can's middle and
+    the taxels read the pad's edge. The next straddle stood 2.2 cm that way, read the other
+    edge, and the third swung back: three straddles before the first turn. Now the next stands
+    1.8 cm that way, and the taxels there say where the middle is."""
+    yaws = []
+    straddle = FingerProbes._straddle
+
+    def recorded(self, centre, yaw, *args, **kwargs):
+        yaws.append(round(yaw, 6))
+        return (yield from straddle(self, centre, yaw, *args, **kwargs))
+
+    monkeypatch.setattr(FingerProbes, "_straddle", recorded)
+
+    def start(centre, h, _can):
+        return tuple(centre + 0.012 * np.array([-h.axis[1], h.axis[0]]))  # across the line
+
+    _straddles_find_it(tmp_path, CAN, start, 0.0, "cylinder")
+    assert Counter(yaws)[yaws[0]] == 2, yaws
+
+
 def _blip_once(episode: Episode, localize: LocalizeHypotheses, pad: int, when) -> list[float]:
     """One skin sample with `pad` 8 Pa high, the first at which `when` (the localization's
     steps so far, by name) holds; the list gets the time it happened."""

@@ -62,10 +62,11 @@ class PlaceParams(BaseModel):
     carry_speed: float = Field(0.8, gt=0.0, le=1.0)
     carry_smoothness: float = Field(0.7, gt=0.0, le=1.0)
     """Acceleration (and, squared, jerk) limits of the carry as a fraction of the arm's."""
-    lower_speed_m_s: float = Field(0.3, gt=0.0)
+    lower_speed_m_s: float = Field(0.5, gt=0.0)
     """Into the bin: a wrist touch (the object meeting something) stops it within a period."""
-    lift_speed_m_s: float = Field(0.35, gt=0.0)
-    """Up to the carry height with the object in the fingers."""
+    lift_speed_m_s: float = Field(0.5, gt=0.0)
+    """Up to the carry height with the object in the fingers (at 0.5 m/s as at 0.35, none
+    dropped on three_objects seeds 7-26)."""
     retreat_speed_m_s: float = Field(1.0, gt=0.0)
     """Empty fingers up out of the bin: nothing to lose."""
     open_extra_m: float = Field(0.03, ge=0.0)

@@ -54,7 +54,9 @@ class SweepParams(BaseModel):
     speed_m_s: float = Field(0.10, gt=0.0, le=0.5)  # at the pad's outermost point that can meet an object
     # Where the sweeps showed the ground under every low pad free (a later look's arc between the
     # gaps it is for), as briskly as a landing there: only what moved there since can be met.
-    free_speed_m_s: float = Field(0.35, gt=0.0, le=0.5)
+    # 0.5 m/s (the skin's fastest, half the TCP's 1 m/s) and 0.35: fragile seeds 21-32 broke no
+    # glass either way (peaks 6.2-8.9 N against 6.8-8.7 N, with the settings below).
+    free_speed_m_s: float = Field(0.5, gt=0.0, le=0.5)
     # (elbow height, wrist height) above the table per cane arc; arcs alternate direction.
     arcs: tuple[tuple[float, float], ...] = ((0.105, 0.095),)
     # The wrist radius of the tip shapes (m). The 0.50 m tip's low pads reach the region's inner
@@ -68,7 +70,7 @@ class SweepParams(BaseModel):
     landing_clearance_m: float = Field(0.02, ge=0.0)  # keep landing pads this far from felt objects (m)
     hover_clearance_m: float = Field(0.03, ge=0.0)  # hover poses clear the tallest object by this
     lower_speed_m_s: float = Field(0.08, gt=0.0, le=0.5)  # onto a top: the soft pads give before they tell
-    free_lower_speed_m_s: float = Field(0.35, gt=0.0, le=0.5)  # ... onto ground outside the region
+    free_lower_speed_m_s: float = Field(0.5, gt=0.0, le=0.5)  # ... onto ground shown free
     backoff_m: float = Field(0.03, ge=0.0)  # back-off along the arc at the touching pad
     hop_retry_deg: float = Field(5.0, gt=0.0)  # further along after landing on something
     margin_deg: float = Field(4.0, ge=0.0)  # the cane arcs start and end this far outside the region

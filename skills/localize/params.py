@@ -24,16 +24,20 @@ class LocalizeParams(BaseModel):
     approach_speed_m_s: float = Field(1.0, gt=0.0)
     pad_speed_m_s: float = Field(0.07, gt=0.0)  # a soft pad towards an object (the sweep's speed)
     lower_speed_m_s: float = Field(0.15, gt=0.0)  # landing the cane tip beside an object
-    free_lower_speed_m_s: float = Field(0.35, gt=0.0)  # ... where the sweeps found the ground free
+    free_lower_speed_m_s: float = Field(0.5, gt=0.0)  # ... where the sweeps found the ground free
     top_speed_m_s: float = Field(0.04, gt=0.0)  # a soft pad onto a top: gentle enough for a glass
-    descend_speed_m_s: float = Field(0.12, gt=0.0)  # fingertips down beside a known object
+    # Fingertips down beside a known object, from 2 cm above its top. 0.2 m/s and 0.12 alike on
+    # fragile seeds 21-32: no glass broken (the fingers come down beside it, the taxels guard).
+    descend_speed_m_s: float = Field(0.2, gt=0.0)
     probe_speed_m_s: float = Field(0.04, gt=0.0)  # a finger pad towards a side (slower tips light ones)
     approach_probe_speed_m_s: float = Field(0.08, gt=0.0)  # up to 2 cm short of where a side may be
     # Back along a way just travelled, across just above a top, a turn with the fingers open. At
     # 0.3 m/s a can 11 cm across the line from its guess ended of unknown shape (test_localize).
     return_speed_m_s: float = Field(0.2, gt=0.0)
-    # Straight up off what was touched, where nothing stands: the cane tip's rises and the fingers'.
-    rise_speed_m_s: float = Field(0.5, gt=0.0)
+    # Straight up off what was touched, where nothing stands: the cane tip's rises and the fingers';
+    # and down to just above a top that was felt. The TCP's 1 m/s (three_objects seeds 7-26, with
+    # the faster descent and free landings: 63.5 -> 61.2 s per object against 0.5 m/s).
+    rise_speed_m_s: float = Field(1.0, gt=0.0)
     taxel_force_n: float = Field(0.22, gt=0.0)  # on the strongest 3 x 3 block of taxels
     wrench_force_n: float = Field(5.0, gt=0.0)
     probe_below_top_m: float = Field(0.045, gt=0.0)  # fingertip pads this far below the top

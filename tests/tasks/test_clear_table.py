@@ -46,10 +46,10 @@ def test_a_budget_spent_keeps_the_report_of_what_the_tree_did_until_then(tmp_pat
     record still has the task's report: the phases run, the contacts felt, the per-object
     results so far (the trial summary counts them)."""
     path = tmp_path / "one_can.yaml"
-    path.write_text(ONE_CAN.replace("robot_time_s: 300", "robot_time_s: 60"))
+    path.write_text(ONE_CAN.replace("robot_time_s: 300", "robot_time_s: 40"))
     record = run_episode(load_scenario(path, tasks=task_names()), variant="haptic")
     assert record["outcome"] == "failure" and record["reason"].startswith("budget"), record["reason"]
-    assert record["robot_time_s"] == pytest.approx(60.0, abs=0.05)
+    assert record["robot_time_s"] == pytest.approx(40.0, abs=0.05)
     assert "sweep" in record["phases_s"] and record["contacts"]
     assert record["object_results"] == [] and not record["objects"][0]["in_bin"]
 

@@ -480,12 +480,13 @@ class SweepTable(py_trees.behaviour.Behaviour):
         """Rise (if low) into the current shape's hover twin, then move over `pan` in the new shape's."""
         p = self.params
         here = self._robot_q()
-        if self._shape is None and self.phase == "gaps":
-            # A later look starts above the bin, where the last place left the gripper pointing
-            # down: planned from there, around the room where objects not found yet may stand,
-            # the arm goes over in one move (three_objects seed 7's final look: 2.9 s, against
-            # 4.0 s up through the arm pointing up and over; straight over, the gripper's flip
-            # would swing it through the forearm).
+        if self._shape is None:
+            # Planned from where the arm starts, around the room where objects not found yet may
+            # stand, the arm goes over in one move. A later look starts above the bin, where the
+            # last place left the gripper pointing down (three_objects seed 7's final look: 2.9 s,
+            # against 4.0 s up through the arm pointing up and over; straight over, the gripper's
+            # flip would swing it through the forearm); the first, at the start pose (seed 8:
+            # 2.3 s against 4.3 s).
             path = self._planned_over(here, self._hover_of(shape).pose(pan))
             if path is not None:
                 yield f"{self._label}: over", path, p.move_speed_scale, True

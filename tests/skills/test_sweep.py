@@ -135,7 +135,7 @@ def test_a_landing_over_unswept_ground_comes_down_briskly_only_while_no_low_pad_
             return self._hover_of(cane).pose(pan)
 
     sweep = _Hovering("Sweep", wc, params)
-    sweep.coverage, sweep.bb.contacts = cov, []
+    sweep.coverage, sweep.bb.contacts, sweep._shape = cov, [], cane  # hovering in the shape
     hover, low = sweep._robot_q(), cane.pose(pan)
     tallest, uncovered = sweep._tallest, np.flatnonzero(~cov.covered)  # (the landing covers the gap)
     lowers = [step for step in sweep._land(cane, pan, 1.0, pan, check=False) if step[0].endswith("lower")]
@@ -178,6 +178,7 @@ def test_a_cane_arcs_end_just_outside_the_region_is_no_quick_landing_while_a_cor
     def lowering_speed(pan: float) -> float:
         sweep = _At("Sweep", wc, params)
         sweep.coverage, sweep.bb.contacts = cov, []
+        sweep._shape, sweep._low = arc.shape, True  # standing low in the shape
         steps = sweep._land(arc.shape, pan, 1.0, pan, check=False)  # an arc's end: no felt-object check
         _, target, scale, _ = next(step for step in steps if step[0].endswith("lower"))
         here = sweep._robot_q()

@@ -315,6 +315,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
         outside_ends: bool = False,
         room: tuple[float, float] | None = None,
     ) -> Iterator[Step]:
+        """Sweep the stretch from pan a to pan b: hopping past what it meets, or from both ends."""
         if room is None:
             room = (a - math.copysign(BACK_OFF_RAD, b - a), b + math.copysign(BACK_OFF_RAD, b - a))
         if self.hop:

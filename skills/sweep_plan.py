@@ -54,8 +54,9 @@ class SweepParams(BaseModel):
     speed_m_s: float = Field(0.10, gt=0.0, le=0.5)  # at the pad's outermost point that can meet an object
     # Where the sweeps showed the ground under every low pad free (a later look's arc between the
     # gaps it is for), as briskly as a landing there: only what moved there since can be met.
-    # 0.5 m/s (the skin's fastest, half the TCP's 1 m/s) and 0.35: fragile seeds 21-32 broke no
-    # glass either way (peaks 6.2-8.9 N against 6.8-8.7 N, with the settings below).
+    # 0.5 m/s (this setting's bound, half the TCP's 1 m/s) and 0.35: fragile seeds 21-32 broke
+    # no glass either way (peaks 6.2-8.9 N against 6.8-8.7 N, with the localization's and the
+    # place's speeds raised with it).
     free_speed_m_s: float = Field(0.5, gt=0.0, le=0.5)
     # (elbow height, wrist height) above the table per cane arc; arcs alternate direction.
     arcs: tuple[tuple[float, float], ...] = ((0.105, 0.095),)

@@ -36,7 +36,7 @@ class LocalizeParams(BaseModel):
     return_speed_m_s: float = Field(0.2, gt=0.0)
     # Straight up off what was touched, where nothing stands: the cane tip's rises and the fingers';
     # and down to just above a top that was felt. The TCP's 1 m/s (three_objects seeds 7-26, with
-    # the faster descent and free landings: 63.5 -> 61.2 s per object against 0.5 m/s).
+    # the other speeds raised with it at 22b6df7: 63.5 -> 61.2 s per object).
     rise_speed_m_s: float = Field(1.0, gt=0.0)
     taxel_force_n: float = Field(0.22, gt=0.0)  # on the strongest 3 x 3 block of taxels
     wrench_force_n: float = Field(5.0, gt=0.0)

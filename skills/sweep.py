@@ -368,6 +368,7 @@ class SweepTable(py_trees.behaviour.Behaviour):
                 -direction,
                 limit,
                 check=not outside_ends,
+                # An arc's own ends land where they are (explore_table's measured landings).
                 seek_free=0.0 if outside_ends else FREE_SEEK_RAD,
             )
             if landed is not None or outside_ends:

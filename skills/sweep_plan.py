@@ -15,7 +15,9 @@ pads meet standing objects side-on. Two shape families:
 
 Every shape has a hover twin that clears the tallest object the robot is told to
 expect, for hops and transits. The sweep speed is set from the outermost pad:
-STACK_NOTES measured 0.10 m/s as the largest gentle contact speed with 25 Hz pads.
+STACK_NOTES measured 0.10 m/s as the largest gentle contact speed with 25 Hz pads in a
+model of one pad; this arm's sweeps at 0.12 m/s toppled nothing in three_objects seeds
+7-56 (`SweepParams.speed_m_s`).
 Heights here are above the table; the robot's base stands at table height.
 """
 
@@ -51,7 +53,10 @@ class SweepParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     mode: Literal["whole_body", "ee_only"] = "whole_body"
-    speed_m_s: float = Field(0.10, gt=0.0, le=0.5)  # at the pad's outermost point that can meet an object
+    # At the pad's outermost point that can meet an object. STACK_NOTES' 0.10 m/s is the largest it
+    # measured safe at 25 Hz in a model of one pad. At 0.12, three_objects seeds 7-56 (haptic): no object toppled by a sweep, 4.6 s less per
+    # episode; at 0.13 the 0.1 kg can toppled in 4 of 50 episodes, at 0.14 in 1 of 20.
+    speed_m_s: float = Field(0.12, gt=0.0, le=0.5)
     # Where the sweeps showed the ground under every low pad free (a later look's arc between the
     # gaps it is for), as briskly as a landing there: only what moved there since can be met.
     # 0.5 m/s (this setting's bound, half the TCP's 1 m/s) and 0.35: fragile seeds 21-32 broke

@@ -53,9 +53,10 @@ class SweepParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     mode: Literal["whole_body", "ee_only"] = "whole_body"
-    # At the pad's outermost point that can meet an object. STACK_NOTES' 0.10 m/s is the largest it
-    # measured safe at 25 Hz in a model of one pad. At 0.12, three_objects seeds 7-56 (haptic): no object toppled by a sweep, 4.6 s less per
-    # episode; at 0.13 the 0.1 kg can toppled in 4 of 50 episodes, at 0.14 in 1 of 20.
+    # At the pad's outermost point that can meet an object. STACK_NOTES' 0.10 m/s is the largest
+    # it measured safe at 25 Hz in a model of one pad. At 0.12, three_objects seeds 7-56
+    # (haptic): no object toppled by a sweep, 4.6 s less per episode; at 0.13 the 0.1 kg can
+    # toppled in 4 of 50 episodes, at 0.14 in 1 of 20.
     speed_m_s: float = Field(0.12, gt=0.0, le=0.5)
     # Where the sweeps showed the ground under every low pad free (a later look's arc between the
     # gaps it is for), as briskly as a landing there: only what moved there since can be met.

@@ -29,7 +29,9 @@ class LocalizeParams(BaseModel):
     # Fingertips down beside a known object, from 2 cm above its top. 0.2 m/s and 0.12 alike on
     # fragile seeds 21-32: no glass broken (the fingers come down beside it, the taxels guard).
     descend_speed_m_s: float = Field(0.2, gt=0.0)
-    probe_speed_m_s: float = Field(0.04, gt=0.0)  # a finger pad towards a side (slower tips light ones)
+    # A finger pad towards a side: slower tips light ones. At 0.05, three_objects seeds 7-26
+    # (haptic) took 1.7 s less per episode, but on seeds 7-56 the 0.1 kg can toppled in seed 41.
+    probe_speed_m_s: float = Field(0.04, gt=0.0)
     approach_probe_speed_m_s: float = Field(0.08, gt=0.0)  # up to 2 cm short of where a side may be
     # Back along a way just travelled, across just above a top, a turn with the fingers open. At
     # 0.3 m/s a can 11 cm across the line from its guess ended of unknown shape (test_localize).

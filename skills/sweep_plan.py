@@ -16,8 +16,8 @@ pads meet standing objects side-on. Two shape families:
 Every shape has a hover twin that clears the tallest object the robot is told to
 expect, for hops and transits. The sweep speed is set from the outermost pad:
 STACK_NOTES measured 0.10 m/s as the largest gentle contact speed with 25 Hz pads in a
-model of one pad; this arm's sweeps at 0.12 m/s toppled nothing in three_objects seeds
-7-56 (`SweepParams.speed_m_s`).
+model of one pad; this arm sweeps at 0.12 m/s (`SweepParams.speed_m_s` says what that
+costs).
 Heights here are above the table; the robot's base stands at table height.
 """
 
@@ -54,9 +54,10 @@ class SweepParams(BaseModel):
 
     mode: Literal["whole_body", "ee_only"] = "whole_body"
     # At the pad's outermost point that can meet an object. STACK_NOTES' 0.10 m/s is the largest
-    # it measured safe at 25 Hz in a model of one pad. At 0.12, three_objects seeds 7-56
-    # (haptic): no object toppled by a sweep, 4.6 s less per episode; at 0.13 the 0.1 kg can
-    # toppled in 4 of 50 episodes, at 0.14 in 1 of 20.
+    # it measured safe at 25 Hz in a model of one pad. At 0.12, three_objects seeds 7-56: 4.6 s
+    # less per episode (haptic), and one object toppled by a sweep in 100 episodes: blind seed
+    # 29's 0.1 kg can, tilted 6 deg by the touch that stopped the arm, wobbled on its rim for 7 s
+    # and fell. At 0.13 (haptic) that can toppled in 4 of 50 episodes, at 0.14 in 1 of 20.
     speed_m_s: float = Field(0.12, gt=0.0, le=0.5)
     # Where the sweeps showed the ground under every low pad free (a later look's arc between the
     # gaps it is for), as briskly as a landing there: only what moved there since can be met.

@@ -330,8 +330,8 @@ class SweepTable(py_trees.behaviour.Behaviour):
         to a later look, once the objects met are gone (no hop over them, no slow landing on
         ground no sweep has shown free)."""
         met = a  # from b the sweep goes back as far as the one from a got
-        for first, limit in ((a, room[0]), (b, room[1])):
-            last = b if first == a else met
+        for k, (first, limit) in enumerate(((a, room[0]), (b, room[1]))):
+            last = b if k == 0 else met
             direction = math.copysign(1.0, last - first)
             landed = yield from self._land(
                 shape, first, -direction, limit, check=not outside_ends, seek_free=FREE_SEEK_RAD

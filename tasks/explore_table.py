@@ -158,6 +158,8 @@ def explore_subtree(
     open fingers around the last object they pinned down (clear_table grasps it from there).
     `localize` False: the sweep and the clustering only (clear_table pins each hypothesis down
     just before it grasps it, then clusters again what the objects it found do not explain).
+    `hop` False: the cane's passes sweep from both ends and leave what lies between the objects
+    they meet to a later look (`SweepTable`).
     """
     k = dict(KEYS if keys is None else keys)
     if hypotheses_key is not None:
@@ -167,7 +169,9 @@ def explore_subtree(
     localize_params = skill_params(scenario, "localize", LocalizeParams)
 
     def sweep(name: str, phase: str, share: float) -> py_trees.behaviour.Behaviour:
-        kind = SweepTable if sweep_params.mode == "whole_body" else EndEffectorSweep
+        whole_body = sweep_params.mode == "whole_body"
+        kind = SweepTable if whole_body else EndEffectorSweep
+        hops = {"hop": hop} if whole_body else {}  # the gripper's straight lines never hop
         behaviour = kind(
             name,
             workcell,
@@ -176,7 +180,7 @@ def explore_subtree(
             coverage_key=k["coverage_key"],
             phase=phase,  # type: ignore[arg-type]
             hypotheses_key=k["hypotheses_key"],
-            **({"hop": hop} if kind is SweepTable else {}),
+            **hops,
         )
         return PhaseClock(
             name.lower(), SimTimeout(f"{name} Budget", behaviour, budget * share), k["phases_key"]

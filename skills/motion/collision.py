@@ -8,10 +8,13 @@ slides width / 2 along its ±y axis in the gripper body's frame).
 
 A check is a numpy broadphase and a python-fcl narrowphase: the kinematics is one short
 chain of 4x4 products, all shape poses come from one batched product, their world
-axis-aligned boxes from one more, and only the pairs whose boxes overlap (usually a
-few) go to `fcl.collide`. About 45 us per free configuration on the workcell, where
-fcl's own managers call a Python callback for every overlapping box pair. Dense path
-checks batch many configurations (`first_invalid`, about 30 us each).
+axis-aligned boxes from one more; of the pairs whose boxes overlap, the separating-axis
+test of their own oriented boxes (`boxes_apart`, batched) drops most (neighbouring links'
+boxes overlap far more often than the links), and only the rest go to `fcl.collide`: on
+an episode's checks, 96 % of the pairs that reached fcl were the robot's own, and fcl
+found 82 of 170,000 touching (the filter took that episode's 1776 checks from 1.54 s to
+1.02 s, the median of 5 replays). fcl's own managers would call a Python callback for every
+overlapping box pair. Dense path checks batch many configurations (`first_invalid`).
 
 Clearance: against obstacles, the robot's shapes are inflated by the clearance
 (cylinder radius + c and length + 2c, box sides + 2c: each contains the true c-offset
@@ -108,6 +111,36 @@ def _geometry(shape: Shape, inflate: float = 0.0) -> fcl.CollisionGeometry:
     if shape.kind == "box":
         return fcl.Box(*(s + 2 * inflate for s in shape.size))
     raise ValueError(f"unknown shape kind {shape.kind!r}")
+
+
+_APART_MARGIN_M = 1e-6
+"""A pair is left out of the narrowphase only if its boxes are this far apart: fcl's own
+tolerance (libccd's, for cylinders) is far below it, so fcl would never call such a pair
+touching."""
+
+_I1, _I2 = [1, 2, 0], [2, 0, 1]  # the other two axes of each axis, in cyclic order
+
+
+def boxes_apart(pose_a: np.ndarray, pose_b: np.ndarray, half_a: np.ndarray, half_b: np.ndarray) -> np.ndarray:
+    """(m,) booleans: are oriented boxes a and b (poses (m, 4, 4), half sides (m, 3)) apart?
+
+    The separating-axis test of two boxes (Gottschalk's 15 axes: each box's three, and their
+    nine cross products), batched. Every primitive lies inside its box (a cylinder's is
+    r, r, length / 2), so boxes apart means shapes apart: the pairs whose world-aligned boxes
+    overlap but whose own boxes do not (most, for a robot's neighbouring links) need no fcl call.
+    """
+    rot_a, rot_b = pose_a[:, :3, :3], pose_b[:, :3, :3]
+    r = np.einsum("mki,mkj->mij", rot_a, rot_b)  # r[i, j]: a's axis i dotted with b's axis j
+    t = np.einsum("mki,mk->mi", rot_a, pose_b[:, :3, 3] - pose_a[:, :3, 3])  # b's centre in a's frame
+    ar = np.abs(r) + 1e-9  # the usual guard: near-parallel axes give a cross product near zero
+    gap_a = np.abs(t) - half_a - np.einsum("mij,mj->mi", ar, half_b)
+    gap_b = np.abs(np.einsum("mij,mi->mj", r, t)) - half_b - np.einsum("mij,mi->mj", ar, half_a)
+    # axis a_i x b_j: |t[i2] r[i1, j] - t[i1] r[i2, j]| against both boxes' projections on it
+    reach = np.abs(t[:, _I2, None] * r[:, _I1, :] - t[:, _I1, None] * r[:, _I2, :])
+    reach -= half_a[:, _I1, None] * ar[:, _I2, :] + half_a[:, _I2, None] * ar[:, _I1, :]
+    reach -= half_b[:, None, _I1] * ar[:, :, _I2] + half_b[:, None, _I2] * ar[:, :, _I1]
+    gap = np.maximum(np.maximum(gap_a.max(axis=1), gap_b.max(axis=1)), reach.reshape(-1, 9).max(axis=1))
+    return gap > _APART_MARGIN_M
 
 
 @dataclass(frozen=True, eq=False)
@@ -550,6 +583,7 @@ class CollisionModel:
             halves.append(np.abs(pose[:3, :3]) @ (np.asarray(o.size) / 2) + self._clearance * math.sqrt(3))
         self._obstacle_center = np.array(centers).reshape(-1, 3)
         self._obstacle_half = np.array(halves).reshape(-1, 3)
+        self._obstacle_pose = np.array([o.pose() for o in obstacles]).reshape(-1, 4, 4)
         n = len(self._robot.parts)
         moving = np.flatnonzero(self._robot.moving)
         against = [(int(i), n + k) for k in range(len(obstacles)) for i in moving]
@@ -558,6 +592,12 @@ class CollisionModel:
         self._half_buffer = np.concatenate((np.zeros((n, 3)), self._obstacle_half))
         self._pair_a = np.ascontiguousarray(pairs[:, 0])
         self._pair_b = np.ascontiguousarray(pairs[:, 1])
+        # Each pair's own boxes, as the narrowphase tests them: against an obstacle, the
+        # robot's shape inflated by the clearance and the obstacle's exact box.
+        against_obstacle = self._pair_b >= n
+        exact_half = np.array([np.asarray(o.size, float) / 2 for o in obstacles]).reshape(-1, 3)
+        self._pair_half_a = self._robot.part_half[self._pair_a] + self._clearance * against_obstacle[:, None]
+        self._pair_half_b = np.concatenate((self._robot.part_half, exact_half))[self._pair_b]
 
     # --- queries -------------------------------------------------------------------------
 
@@ -604,6 +644,7 @@ class CollisionModel:
         gap -= half.take(self._pair_a, axis=0)
         gap -= half.take(self._pair_b, axis=0)
         near = (gap[:, 0] <= 0.0) & (gap[:, 1] <= 0.0) & (gap[:, 2] <= 0.0)
+        self._drop_apart(poses[None], near[None])
         return self._narrow(poses, near)
 
     def first_invalid(
@@ -619,6 +660,7 @@ class CollisionModel:
             chunk = qs[start : start + _BATCH]
             poses = self._robot.poses_many(self._base, chunk, gripper_width)
             near = self._broad(poses)
+            self._drop_apart(poses, near)
             for k in range(len(chunk)):
                 self.checks += 1
                 if near[k].any() and (pair := self._narrow(poses[k], near[k])) is not None:
@@ -641,6 +683,20 @@ class CollisionModel:
         gap -= half.take(self._pair_a, axis=1)
         gap -= half.take(self._pair_b, axis=1)
         return (gap[..., 0] <= 0.0) & (gap[..., 1] <= 0.0) & (gap[..., 2] <= 0.0)
+
+    def _drop_apart(self, poses: np.ndarray, near: np.ndarray) -> None:
+        """Clear the candidate pairs (n, pairs) whose own boxes are apart, in place."""
+        config, pair = np.nonzero(near)
+        if not len(pair):
+            return
+        a, b = self._pair_a[pair], self._pair_b[pair]
+        n = len(self._robot.parts)
+        obstacle = b >= n
+        pose_b = poses[config, np.minimum(b, n - 1)]
+        if obstacle.any():
+            pose_b[obstacle] = self._obstacle_pose[b[obstacle] - n]
+        apart = boxes_apart(poses[config, a], pose_b, self._pair_half_a[pair], self._pair_half_b[pair])
+        near[config[apart], pair[apart]] = False
 
     def _narrow(self, poses: np.ndarray, near: np.ndarray) -> str | None:
         parts = self._robot.parts

@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import itertools
 
+import fcl
 import numpy as np
 import pybullet as pb
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pybullet_utils.bullet_client import BulletClient
+from scipy.spatial.transform import Rotation
 
 from robots.kinematics import tool_pose
 from robots.model import ARM_JOINTS, HOME, LOWER_LIMIT, UPPER_LIMIT
 from robots.urdf import URDF_PATH
-from skills.motion.collision import MAX_GRIPPER_WIDTH, CollisionModel, excluded_self_pairs
+from skills.motion.collision import MAX_GRIPPER_WIDTH, CollisionModel, boxes_apart, excluded_self_pairs
 from skills.motion.obstacles import (
     BoxObstacle,
     bin_obstacles,
@@ -103,6 +107,66 @@ def test_batched_check_agrees_with_single_checks(workcell: CollisionModel) -> No
     assert workcell.first_invalid(qs) == (first, singles[first])
     free = [q for q, pair in zip(qs, singles, strict=True) if pair is None]
     assert workcell.first_invalid(np.array(free)) is None
+
+
+def _box_pose(rotvec: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
+    pose[:3, 3] = centre
+    return pose
+
+
+_floats = st.floats(-1.0, 1.0, allow_nan=False)
+_vec = st.tuples(_floats, _floats, _floats).map(np.array)
+_half = st.tuples(*[st.floats(0.005, 0.3)] * 3).map(np.array)
+
+
+_same_every_run = settings(max_examples=400, deadline=None, derandomize=True, database=None)
+
+
+@_same_every_run
+@given(_vec, _vec, _vec, _half, _half, st.floats(0.0, 3.0))
+def test_boxes_called_apart_never_touch(rot_a, rot_b, offset, half_a, half_b, scale) -> None:
+    """The narrowphase's prefilter may only drop pairs that fcl finds apart."""
+    pose_a, pose_b = _box_pose(rot_a * 3, np.zeros(3)), _box_pose(rot_b * 3, offset * scale * 0.4)
+    apart = boxes_apart(pose_a[None], pose_b[None], half_a[None], half_b[None])[0]
+    objects = [
+        fcl.CollisionObject(fcl.Box(*(2 * h)), fcl.Transform(p[:3, :3], p[:3, 3]))
+        for p, h in ((pose_a, half_a), (pose_b, half_b))
+    ]
+    assert not (apart and fcl.collide(*objects, fcl.CollisionRequest(), fcl.CollisionResult()))
+
+
+@_same_every_run
+@given(_vec, _half, _half)
+def test_aligned_boxes_are_apart_exactly_when_a_side_gap_is(offset, half_a, half_b) -> None:
+    """What the prefilter keeps is close: for boxes on the same axes, any gap over 1 um shows."""
+    pose_a, pose_b = np.eye(4), np.eye(4)
+    pose_b[:3, 3] = offset
+    pose_b[:3, :3] = np.diag([1.0, -1.0, -1.0])  # turned half a turn: the same box
+    gap = float(np.max(np.abs(offset) - half_a - half_b))
+    apart = boxes_apart(pose_a[None], pose_b[None], half_a[None], half_b[None])[0]
+    assert apart == (gap > 1e-6) or abs(gap - 1e-6) < 1e-8
+
+
+def test_the_prefilter_changes_no_answer() -> None:
+    """With and without dropping the pairs whose boxes are apart, every check answers alike."""
+    rng = np.random.default_rng(11)
+    obstacles = [*default_workcell(), BoxObstacle("can", (0.6, 0.1, 0.1), (0.07, 0.07, 0.2), 0.3)]
+    for clearance in (0.0, 0.01):
+        model, reference = CollisionModel(obstacles, clearance), CollisionModel(obstacles, clearance)
+        reference._drop_apart = lambda poses, near: None  # type: ignore[method-assign]
+        qs = rng.uniform(LOWER_LIMIT, UPPER_LIMIT, (3000, 6))
+        widths = rng.uniform(0.0, MAX_GRIPPER_WIDTH, len(qs))
+        answers = [
+            (model.first_collision(q, w), reference.first_collision(q, w))
+            for q, w in zip(qs, widths, strict=True)
+        ]
+        assert all(a == b for a, b in answers)
+        assert 0.2 < np.mean([a is None for a, _ in answers]) < 0.8  # both kinds were asked
+        for k in range(200):  # dense segments, as path checks ask them
+            segment = qs[k] + np.linspace(0.0, 1.0, 60)[:, None] * rng.normal(0.0, 0.3, 6)
+            assert model.first_invalid(segment, 0.08) == reference.first_invalid(segment, 0.08)
 
 
 def test_excluded_pairs_are_explained() -> None:

@@ -216,10 +216,18 @@ class _Model(BaseModel):
 
 
 class SimConfig(_Model):
-    """Physics and control rates: the tree ticks every ``physics_hz // control_hz`` steps."""
+    """Physics and control rates: the tree ticks every ``physics_hz // control_hz`` steps.
+
+    `solver_iterations`: PyBullet's constraint solver iterations per step. A step with an
+    object gripped costs about 2 us per iteration (the free arm converges early and costs
+    the same at any count). STACK_NOTES measured grasps holding at 150; at 100, seeds 7-26
+    of three_objects held every grasp attempt in both variants, and a gripped step costs
+    350 us against 460 us.
+    """
 
     physics_hz: int = Field(240, gt=0)
     control_hz: int = Field(60, gt=0)
+    solver_iterations: int = Field(100, gt=0)
 
     @field_validator("control_hz")
     @classmethod

@@ -85,10 +85,10 @@ def sleep_when_still(client: BulletClient, body: int) -> None:
     )
 
 
-def configure_physics(client: BulletClient, physics_hz: int) -> None:
+def configure_physics(client: BulletClient, physics_hz: int, solver_iterations: int = 100) -> None:
     client.resetSimulation()
     client.setGravity(0, 0, -9.81)
-    client.setPhysicsEngineParameter(fixedTimeStep=1.0 / physics_hz, numSolverIterations=150)
+    client.setPhysicsEngineParameter(fixedTimeStep=1.0 / physics_hz, numSolverIterations=solver_iterations)
 
 
 def _box(
@@ -216,7 +216,7 @@ def _spawn(client: BulletClient, spec, index: int, rng: np.random.Generator, bas
 
 def build_world(client: BulletClient, scenario: Scenario, rng: np.random.Generator) -> World:
     """Reset the client and lay out the scenario's world, objects placed by the seed."""
-    configure_physics(client, scenario.sim.physics_hz)
+    configure_physics(client, scenario.sim.physics_hz, scenario.sim.solver_iterations)
     table = _build_table(client, scenario)
     bin_body = _build_bin(client, scenario)
     z0 = scenario.world.table.height

@@ -134,8 +134,6 @@ class Robot:
 
         self.time = 0.0
         self.skin = SkinModel(config.skin, rng)
-        self._no_pad_force = np.zeros(config.skin.n_pads)  # what the skin is fed while nothing touches
-        self._no_pad_force.setflags(write=False)
         self._grid = TaxelGrid(config.taxels)
         p = config.taxels
         self._taxels = np.zeros((2, p.rows, p.cols))
@@ -338,7 +336,7 @@ class Robot:
         its link, and the contacts distal to the F/T sensor."""
         points = self._contacts(bodyA=self.id)
         if not points:  # the usual step: the arm touches nothing
-            self.skin.step(self.dt, self._no_pad_force)
+            self.skin.step(self.dt, None)
             self._tip_contacts = [[], []]
             return 0.0, -1, []
         pad_force: list[float] | None = None  # summed in contact order, as an array would
@@ -358,7 +356,7 @@ class Robot:
                 tips[self._tip_links.index(link)].append((cp[5], fn))
             if fn > worst and link not in self._grip_links:
                 worst, worst_link = fn, link
-        self.skin.step(self.dt, self._no_pad_force if pad_force is None else np.array(pad_force))
+        self.skin.step(self.dt, None if pad_force is None else np.array(pad_force))
         self._tip_contacts = tips
         return worst, worst_link, tool_contacts
 

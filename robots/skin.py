@@ -27,6 +27,11 @@ class SkinParams:
     baseline: tuple[float, float] = (180.0, 220.0)  # Pa, drawn per pad
 
 
+RESTING_N = 1e-6
+"""A lagged force below this on every pad is let go to zero (it reads 1e-5 Pa, against
+0.5 Pa of noise), 0.35 s after a 10 N touch."""
+
+
 class SkinModel:
     """The pads' chamber dynamics, stepped at the physics rate, sampled at update_hz."""
 
@@ -37,6 +42,7 @@ class SkinModel:
         # Warm-up: every pad drifts upward at its own rate, up to drift_per_min.
         self.drift_rate = rng.uniform(0.3, 1.0, size=params.n_pads) * params.drift_per_min / 60.0
         self._force = np.zeros(params.n_pads)  # lagged force (N)
+        self._resting = True  # no force left in the lag: nothing to decay
         self._time = 0.0
         self._next_sample = 0.0
         self._period = 1.0 / params.update_hz
@@ -50,12 +56,20 @@ class SkinModel:
         reading.setflags(write=False)
         return reading
 
-    def step(self, dt: float, contact_force: np.ndarray) -> None:
-        """Advance by one physics step with the summed normal force per pad (N)."""
+    def step(self, dt: float, contact_force: np.ndarray | None) -> None:
+        """Advance by one physics step with the summed normal force per pad (N); None: nothing
+        presses any pad (the usual step: a lag that has died away is left alone)."""
         if dt != self._alpha_dt:  # the lag's factor, worked out once for the physics step
             self._alpha_dt = dt
             self._alpha = dt / (self.params.lag_s + dt) if self.params.lag_s > 0 else 1.0
-        self._force += self._alpha * (contact_force - self._force)
+        if contact_force is not None:
+            self._force += self._alpha * (contact_force - self._force)
+            self._resting = False
+        elif not self._resting:
+            self._force -= self._alpha * self._force  # the same numbers as a zero force above
+            if self._force.max() < RESTING_N:
+                self._force[:] = 0.0
+                self._resting = True
         self._time += dt
         if self._time + 1e-9 >= self._next_sample:
             self.pressure = self._sample()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from robots.frames import pad_poses
-from robots.skin import SkinModel, SkinParams
+from robots.skin import RESTING_N, SkinModel, SkinParams
 from tests.sim import Bench, sweep_pose
 
 
@@ -59,6 +59,20 @@ def test_pads_are_sampled_at_25_hz_with_a_lag():
     base = values[0]
     first = values[changes[changes > 24][0]] - base
     assert 0 < first < 10.0 and values[-1] - base == pytest.approx(10.0, rel=1e-3)
+
+
+def test_a_released_pad_decays_as_if_fed_zeros_then_rests_at_zero():
+    """Nothing pressing (None) is the same lag as zeros, until the force left is negligible."""
+    fed, idle = (SkinModel(SkinParams(noise_std=0.0), np.random.default_rng(0)) for _ in range(2))
+    press = np.full(11, 10.0)
+    for k in range(480):
+        force = press if k < 24 else None
+        fed.step(1 / 240, press if k < 24 else np.zeros(11))
+        idle.step(1 / 240, force)
+        if k < 100:  # still decaying: the very same numbers
+            assert np.array_equal(fed._force, idle._force)
+    assert np.all(idle._force == 0.0) and np.all(fed._force < RESTING_N)
+    assert np.allclose(idle.pressure, fed.pressure, atol=1e-4)  # both back at the baseline
 
 
 def test_a_top_met_by_the_gripper_body_from_above_is_felt_by_pad_10_softly():

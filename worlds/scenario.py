@@ -219,15 +219,16 @@ class SimConfig(_Model):
     """Physics and control rates: the tree ticks every ``physics_hz // control_hz`` steps.
 
     `solver_iterations`: PyBullet's constraint solver iterations per step. A step with an
-    object gripped costs about 2 us per iteration (the free arm converges early and costs
-    the same at any count). STACK_NOTES measured grasps holding at 150; at 100, seeds 7-26
-    of three_objects held every grasp attempt in both variants, and a gripped step costs
-    350 us against 460 us.
+    object gripped costs about 2 us per iteration (460 us at 150, 350 us at 100; the free arm
+    converges early and costs the same at any count). STACK_NOTES measured grasps holding at
+    150. At 100 (three_objects, seeds 7-56, both variants) the softer contacts toppled 6
+    objects, against 3 at 150, and 3 grasp attempts of 297 failed, against none: the episode
+    ran perhaps 6 % quicker, not worth that.
     """
 
     physics_hz: int = Field(240, gt=0)
     control_hz: int = Field(60, gt=0)
-    solver_iterations: int = Field(100, gt=0)
+    solver_iterations: int = Field(150, gt=0)
 
     @field_validator("control_hz")
     @classmethod

@@ -327,7 +327,7 @@ def test_a_side_pad_that_stops_the_cane_tip_backs_off_before_the_rise(tmp_path):
     """Explore seed 159: a box beside the cane tip's line stopped its extension with pad 7, and
     the rise straight up, the pad still pressed on it, pushed it 1.3 cm (and after pad 9, 0.7
     cm more: 2.1 cm in all, and the episode failed). Backed off along the way just come first,
-    the pad leaves it where it stood (2-3 mm: it moved 3.0 mm at 100 solver iterations)."""
+    the pad leaves it where it stood."""
     steps = []
     with _probing(tmp_path, BOX, across_m=-0.2) as (episode, _, _, localize):
         advance = localize._advance
@@ -346,7 +346,7 @@ def test_a_side_pad_that_stops_the_cane_tip_backs_off_before_the_rise(tmp_path):
     by_side = [k for k in stopped if (r := steps[k + 1][1]) is not None and r.reason.startswith("pad 9 ")]
     assert by_side, [w for w, _ in steps]  # pad 9 stopped an extension, beside the line
     assert all(steps[k + 1][0] == "back off" for k in by_side), [w for w, _ in steps]
-    assert not report["toppled"] and report["max_moved_m"] < 0.005, report
+    assert not report["toppled"] and report["max_moved_m"] < 0.003, report
 
 
 def test_a_fingers_side_edge_passing_a_box_corner_stops_before_tipping_it(tmp_path):

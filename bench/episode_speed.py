@@ -2,8 +2,9 @@
 
 Runs one episode (scenario, variant, seed) several times and reports its robot time per
 CPU second and per wall second. The machine is shared, so CPU time is the steadier figure.
-Each run is a fresh process whose imports are done before the clock starts (a trial worker
-pays them once), so no run is warmed by the one before. The baseline,
+Each run is a fresh process whose imports, and the robot model's self-collision analysis,
+are done before the clock starts (a trial worker pays them once), so no run is warmed by
+the one before (a second run of the same seed in one process would find its fits cached). The baseline,
 measured between the episodes, is bench/sim_speed.py's bare `stepSimulation` of the default
 world: the ratio says how much of the physics' own speed an episode keeps (the tree, the
 sensors and the judge cost the rest). The episode's own physics steps are timed too: with
@@ -22,6 +23,7 @@ import statistics
 import time
 
 from bench.sim_speed import bare
+from skills.motion.collision import CollisionModel
 from tasks.episode import run_episode
 from tasks.registry import get_task
 from worlds.scenario import load_scenario
@@ -32,6 +34,7 @@ def _timed_episode(scenario_path: str, variant: str, seed: int) -> tuple[str, fl
     of one episode, imports excluded."""
     scenario = load_scenario(scenario_path)
     get_task(scenario.task)  # imports the task's modules
+    CollisionModel()  # the robot model's self-collision analysis (0.3 s), cached per process
     physics = [0.0]
 
     def time_the_steps(episode) -> None:

@@ -29,6 +29,7 @@ class _Watch:
     broken_at: float | None = None
     toppled_at: float | None = None
     track: list[tuple[float, np.ndarray]] = field(default_factory=list)  # (time, position) as it moved
+    pose: tuple | None = None  # the pose last judged: a body at rest (asleep) gives it exactly again
 
 
 class Judge:
@@ -63,7 +64,11 @@ class Judge:
     def control_update(self, time: float) -> None:
         """Once per control period: how far objects were pushed, whether they fell."""
         for obj, watch in self._watched:
-            xyz, orn = self._base_pose(obj.body)
+            pose = self._base_pose(obj.body)
+            if pose == watch.pose:  # the very same pose: nothing below could change
+                continue
+            watch.pose = pose
+            xyz, orn = pose
             pos = np.array(xyz)
             if not watch.track or _norm(pos - watch.track[-1][1]) > TRACK_STEP_M:
                 watch.track.append((time, pos))

@@ -8,13 +8,15 @@ slides width / 2 along its ±y axis in the gripper body's frame).
 
 A check is a numpy broadphase and a python-fcl narrowphase: the kinematics is one short
 chain of 4x4 products, all shape poses come from one batched product, their world
-axis-aligned boxes from one more; of the pairs whose boxes overlap, the separating-axis
-test of their own oriented boxes (`boxes_apart`, batched) drops most (neighbouring links'
-boxes overlap far more often than the links), and only the rest go to `fcl.collide`: on
-an episode's checks, 96 % of the pairs that reached fcl were the robot's own, and fcl
-found 82 of 170,000 touching (the filter took that episode's 1776 checks from 1.54 s to
-1.02 s, the median of 5 replays). fcl's own managers would call a Python callback for every
-overlapping box pair. Dense path checks batch many configurations (`first_invalid`).
+axis-aligned boxes from one more, and the pairs whose boxes overlap go to `fcl.collide`.
+Dense path checks batch many configurations (`first_invalid`), and there the
+separating-axis test of each pair's own oriented boxes (`boxes_apart`) first drops most
+of them (neighbouring links' boxes overlap far more often than the links): on an
+episode's checks, 96 % of the pairs that reached fcl were the robot's own, and fcl found
+82 of 170,000 touching. Replaying three_objects seed 11's 1776 checks, the least of 7
+interleaved replays took 1.23 s without it and 0.88 s with it; bench/motion.py's random
+problems, where most checks hit something early, took 4 % longer. fcl's own managers
+would call a Python callback for every overlapping box pair.
 
 Clearance: against obstacles, the robot's shapes are inflated by the clearance
 (cylinder radius + c and length + 2c, box sides + 2c: each contains the true c-offset
@@ -644,7 +646,8 @@ class CollisionModel:
         gap -= half.take(self._pair_a, axis=0)
         gap -= half.take(self._pair_b, axis=0)
         near = (gap[:, 0] <= 0.0) & (gap[:, 1] <= 0.0) & (gap[:, 2] <= 0.0)
-        self._drop_apart(poses[None], near[None])
+        # no separating-axis pass for one configuration: its numpy calls cost more than the
+        # few fcl calls they would save (bench/motion.py: 47 us a random check without, 118 with)
         return self._narrow(poses, near)
 
     def first_invalid(

@@ -93,3 +93,21 @@ def test_an_object_asleep_on_the_table_is_pushed_as_an_awake_one_is() -> None:
     assert np.linalg.norm(awake) > 0.02  # the sweep did push it
     assert np.linalg.norm(asleep - awake) < 0.002
     assert asleep_peak == pytest.approx(awake_peak, rel=0.1)
+
+
+@pytest.mark.parametrize("iterations", [150, 60])
+def test_the_scenarios_solver_iterations_reach_the_physics(iterations: int) -> None:
+    """`sim.solver_iterations` is what PyBullet's solver runs each step (150 unless set)."""
+    path = next(p for p in shipped_scenario_paths() if p.name == "three_objects.yaml")
+    scenario = load_scenario(path)
+    if iterations != 150:
+        scenario = scenario.model_copy(
+            update={"sim": scenario.sim.model_copy(update={"solver_iterations": iterations})}
+        )
+    with quiet_stdout():
+        client = BulletClient(pb.DIRECT)
+    try:
+        build_world(client, scenario, np.random.default_rng(0))
+        assert client.getPhysicsEngineParameters()["numSolverIterations"] == iterations
+    finally:
+        client.disconnect()

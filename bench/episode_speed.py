@@ -4,12 +4,13 @@ Runs one episode (scenario, variant, seed) several times and reports its robot t
 CPU second and per wall second. The machine is shared, so CPU time is the steadier figure.
 Each run is a fresh process whose imports, and the robot model's self-collision analysis,
 are done before the clock starts (a trial worker pays them once), so no run is warmed by
-the one before (a second run of the same seed in one process would find its fits cached). The baseline,
-measured between the episodes, is bench/sim_speed.py's bare `stepSimulation` of the default
-world: the ratio says how much of the physics' own speed an episode keeps (the tree, the
-sensors and the judge cost the rest). The episode's own physics steps are timed too: with
-its contacts (objects gripped, carried, pushed) they cost more than bare physics, and their
-speed is the most any episode on this machine can reach. The last line is machine-readable.
+the one before (a second run of the same seed in one process would find its fits
+cached). The baseline, measured between the episodes, is bench/sim_speed.py's bare
+`stepSimulation` of the default world: the ratio says how much of the physics' own speed
+an episode keeps (the tree, the sensors and the judge cost the rest). The episode's own
+physics steps are timed too: with its contacts (objects gripped, carried, pushed) they
+cost more than bare physics, and their speed is the most any episode on this machine can
+reach. The last line is machine-readable.
 
     python bench/episode_speed.py [--scenario worlds/scenarios/three_objects.yaml]
         [--variant haptic] [--seed 11] [--runs 3]

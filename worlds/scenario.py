@@ -222,8 +222,8 @@ class SimConfig(_Model):
     object gripped costs about 2 us per iteration (460 us at 150, 350 us at 100; the free arm
     converges early and costs the same at any count). STACK_NOTES measured grasps holding at
     150. At 100 (three_objects, seeds 7-56, both variants) the softer contacts toppled 6
-    objects, against 3 at 150, and 3 grasp attempts of 297 failed, against none: the episode
-    ran perhaps 6 % quicker, not worth that.
+    objects, against 3 at 150, and 3 grasp attempts of 297 failed, against none: a quarter
+    off the steps that touch something (a seventh of an episode's) is not worth that.
     """
 
     physics_hz: int = Field(240, gt=0)

@@ -158,8 +158,8 @@ def test_the_prefilter_changes_no_answer() -> None:
         reference._drop_apart = lambda poses, near: None  # type: ignore[method-assign]
         qs = rng.uniform(LOWER_LIMIT, UPPER_LIMIT, (3000, 6))
         widths = rng.uniform(0.0, MAX_GRIPPER_WIDTH, len(qs))
-        answers = [
-            (model.first_collision(q, w), reference.first_collision(q, w))
+        answers = [  # each configuration alone, as a batch of one (the pass runs on batches)
+            (model.first_invalid(q[None], w), reference.first_invalid(q[None], w))
             for q, w in zip(qs, widths, strict=True)
         ]
         assert all(a == b for a, b in answers)

@@ -671,21 +671,24 @@ class CollisionModel:
         return None
 
     def _broad(self, poses: np.ndarray) -> np.ndarray:
-        """(n, pairs) booleans: do the world boxes of each candidate pair overlap?"""
-        rot = poses[..., :3, :3]
-        half = np.einsum("...ij,...j->...i", np.abs(rot), self._robot.part_half)
-        n = len(poses)
-        center = np.concatenate(
-            (poses[..., :3, 3], np.broadcast_to(self._obstacle_center, (n, *self._obstacle_center.shape))),
-            axis=1,
-        )
-        half = np.concatenate(
-            (half, np.broadcast_to(self._obstacle_half, (n, *self._obstacle_half.shape))), axis=1
-        )
-        gap = np.abs(center.take(self._pair_a, axis=1) - center.take(self._pair_b, axis=1))
-        gap -= half.take(self._pair_a, axis=1)
-        gap -= half.take(self._pair_b, axis=1)
-        return (gap[..., 0] <= 0.0) & (gap[..., 1] <= 0.0) & (gap[..., 2] <= 0.0)
+        """(n, pairs) booleans: do the world boxes of each candidate pair overlap?
+
+        Entry-major arrays (entries, n, 3): gathering the pairs then copies whole blocks of
+        n rows, where a gather along the middle axis took twice as long.
+        """
+        n, parts = len(poses), poses.shape[1]
+        half = np.einsum("...ij,...j->...i", np.abs(poses[..., :3, :3]), self._robot.part_half)
+        center = np.empty((parts + len(self._obstacle_center), n, 3))
+        center[:parts] = poses[..., :3, 3].transpose(1, 0, 2)
+        center[parts:] = self._obstacle_center[:, None, :]
+        extent = np.empty_like(center)
+        extent[:parts] = half.transpose(1, 0, 2)
+        extent[parts:] = self._obstacle_half[:, None, :]
+        gap = np.abs(center[self._pair_a] - center[self._pair_b])
+        gap -= extent[self._pair_a]
+        gap -= extent[self._pair_b]
+        near = (gap[..., 0] <= 0.0) & (gap[..., 1] <= 0.0) & (gap[..., 2] <= 0.0)
+        return np.ascontiguousarray(near.T)
 
     def _drop_apart(self, poses: np.ndarray, near: np.ndarray) -> None:
         """Clear the candidate pairs (n, pairs) whose own boxes are apart, in place."""

@@ -85,7 +85,7 @@ def sleep_when_still(client: BulletClient, body: int) -> None:
     )
 
 
-def configure_physics(client: BulletClient, physics_hz: int, solver_iterations: int = 150) -> None:
+def configure_physics(client: BulletClient, physics_hz: int, solver_iterations: int) -> None:
     client.resetSimulation()
     client.setGravity(0, 0, -9.81)
     client.setPhysicsEngineParameter(fixedTimeStep=1.0 / physics_hz, numSolverIterations=solver_iterations)

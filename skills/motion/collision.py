@@ -14,9 +14,9 @@ separating-axis test of each pair's own oriented boxes (`boxes_apart`) first dro
 of them (neighbouring links' boxes overlap far more often than the links): on an
 episode's checks, 96 % of the pairs that reached fcl were the robot's own, and fcl found
 82 of 170,000 touching. Replaying three_objects seed 11's 1776 checks, the least of 7
-interleaved replays took 1.23 s without it and 0.88 s with it; bench/motion.py's random
-problems, where most checks hit something early, took 4 % longer. fcl's own managers
-would call a Python callback for every overlapping box pair.
+interleaved replays took 1.23 s without it and 0.88 s with it; replayed the same way, the
+checks of bench/motion.py's random problems, where most hit something early, took 4 %
+longer. fcl's own managers would call a Python callback for every overlapping box pair.
 
 Clearance: against obstacles, the robot's shapes are inflated by the clearance
 (cylinder radius + c and length + 2c, box sides + 2c: each contains the true c-offset
@@ -575,17 +575,18 @@ class CollisionModel:
         obstacles = list(self._obstacles.values())
         self._obstacle_names = [o.name for o in obstacles]
         self._obstacle_objects = []
-        centers, halves = [], []
+        poses, halves, exact_half = [], [], []
         for o in obstacles:
             pose = o.pose()
             box = fcl.CollisionObject(fcl.Box(*o.size), fcl.Transform(pose[:3, :3], pose[:3, 3]))
             self._obstacle_objects.append(box)
-            centers.append(pose[:3, 3])
+            poses.append(pose)
+            exact_half.append(np.asarray(o.size, float) / 2)
             # the robot's boxes are not inflated: an obstacle's box grown by c*sqrt(3) covers it
-            halves.append(np.abs(pose[:3, :3]) @ (np.asarray(o.size) / 2) + self._clearance * math.sqrt(3))
-        self._obstacle_center = np.array(centers).reshape(-1, 3)
+            halves.append(np.abs(pose[:3, :3]) @ exact_half[-1] + self._clearance * math.sqrt(3))
+        self._obstacle_pose = np.array(poses).reshape(-1, 4, 4)
+        self._obstacle_center = self._obstacle_pose[:, :3, 3].copy()
         self._obstacle_half = np.array(halves).reshape(-1, 3)
-        self._obstacle_pose = np.array([o.pose() for o in obstacles]).reshape(-1, 4, 4)
         n = len(self._robot.parts)
         moving = np.flatnonzero(self._robot.moving)
         against = [(int(i), n + k) for k in range(len(obstacles)) for i in moving]
@@ -597,9 +598,9 @@ class CollisionModel:
         # Each pair's own boxes, as the narrowphase tests them: against an obstacle, the
         # robot's shape inflated by the clearance and the obstacle's exact box.
         against_obstacle = self._pair_b >= n
-        exact_half = np.array([np.asarray(o.size, float) / 2 for o in obstacles]).reshape(-1, 3)
         self._pair_half_a = self._robot.part_half[self._pair_a] + self._clearance * against_obstacle[:, None]
-        self._pair_half_b = np.concatenate((self._robot.part_half, exact_half))[self._pair_b]
+        entry_half = np.concatenate((self._robot.part_half, np.array(exact_half).reshape(-1, 3)))
+        self._pair_half_b = entry_half[self._pair_b]
 
     # --- queries -------------------------------------------------------------------------
 
